@@ -40,7 +40,7 @@ def test_cable_tension_follows_the_pma_law_at_the_felt_pressure():
         twin.step(np.full(4, 3.0))
     pma = make_pma(twin.params.pma, rest_lengths_m(twin.params.pma))
     eps = np.array([twin.contraction(j) for j in JOINTS])
-    felt = twin.hysteresis.state_pa
+    felt = twin.hysteresis.felt_pa
     expected = pma.force_n(felt, eps)
     tension = np.array([twin.cable_tension(j) for j in JOINTS])
     assert_allclose(tension, expected, rtol=2e-3)  # linearisation over one sample
@@ -87,10 +87,16 @@ def test_same_seed_same_trajectory_and_a_new_seed_changes_the_noise():
     assert twin.time == 0.0
 
 
-def test_bad_input_names_the_joint():
+def test_bad_input_names_the_joint_and_changes_nothing():
     twin = Twin(seed=0)
-    with pytest.raises(ConfigError, match="left_elbow.*nan"):
-        twin.step(np.array([1.0, np.nan, 0.0, 0.0]))
+    twin.step(np.full(4, 2.0))
+    before = twin.observation.copy()
+    with pytest.raises(ConfigError, match="right_elbow.*nan"):
+        twin.step(np.array([1.0, 1.0, 1.0, np.nan]))
+    with pytest.raises(ConfigError, match="expected 4 voltages"):
+        twin.step([1.0, 1.0])
+    assert twin.time == pytest.approx(twin.dt)  # no sample was taken
+    assert_allclose(twin.regulator.p_pa / BAR, before[2], rtol=0, atol=0)
     with pytest.raises(ConfigError, match="unknown joint 'left_knee'"):
         twin.joint_angle("left_knee")
 

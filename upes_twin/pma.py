@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from upes_twin.errors import ConfigError
+from upes_twin.jit import kernel
 from upes_twin.joints import JOINTS, joint_kind
 
 PA_PER_BAR = 1e5
@@ -174,7 +175,7 @@ class _PmaBase:
             raise ConfigError(f"PMA rest length must be finite and > 0 m (got {rest_length_m!r})")
         self._emax = params.max_contraction
         self._scratch: dict[tuple[int, ...], tuple[FArray, NDArray[np.bool_]]] = {}
-        self._coef: list[tuple[float, float, float]] | None = None
+        self._coef: FArray | None = None
 
     def _buffers(self, eps_shape: tuple[int, ...]) -> tuple[FArray, NDArray[np.bool_]]:
         """Scratch arrays shaped like eps broadcast with L0, allocated on first use."""
@@ -200,30 +201,17 @@ class _PmaBase:
         """Coefficients (alpha, beta, gamma) of A(e) = alpha (e - beta)^2 - gamma per joint."""
         raise NotImplementedError
 
-    def area_and_slope(self, eps: list[float]) -> tuple[list[float], list[float]]:
-        """Effective area A [m^2] and dA/deps [m^2] per joint for contractions eps [-], as lists.
+    @property
+    def quadratic(self) -> FArray:
+        """(alpha, beta, gamma) per rest length, (n, 3): A(e) = alpha (e - beta)^2 - gamma [m^2].
 
-        The simulation's per-sample call: plain floats, one per joint of ``rest_length_m``.
-        eps is clipped to [0, max_contraction] (slope 0 outside) and A >= 0 (slope 0 there).
+        Both laws are quadratic in the contraction; this form is what the compiled per-sample
+        :func:`area_and_slope` evaluates.
         """
         if self._coef is None:
-            alpha, beta, gamma = (
-                np.broadcast_to(c, np.shape(eps)).tolist() for c in self._quadratic()
-            )
-            self._coef = list(zip(alpha, beta, gamma, strict=True))
-        emax = self._emax
-        areas, slopes = [], []
-        for e, (alpha, beta, gamma) in zip(eps, self._coef, strict=True):
-            inside = 0.0 <= e <= emax
-            e = 0.0 if e < 0.0 else (emax if e > emax else e)
-            area = alpha * (e - beta) ** 2 - gamma
-            if area > 0.0:
-                areas.append(area)
-                slopes.append(2.0 * alpha * (e - beta) if inside else 0.0)
-            else:
-                areas.append(0.0)
-                slopes.append(0.0)
-        return areas, slopes
+            n = self.rest_length_m.size
+            self._coef = np.column_stack([np.broadcast_to(c, (n,)) for c in self._quadratic()])
+        return self._coef
 
     def _area_of_clipped(self, e: FArray) -> FArray:  # in place; e already in [0, emax]
         raise NotImplementedError
@@ -375,64 +363,75 @@ class PressureHysteresis:
     def __init__(self, params: HysteresisParams, n: int) -> None:
         self.params = params
         self.n = int(n)
-        plays = params.plays
+        plays = params.plays if params.enabled else 0  # no plays: the identity
         radius = 2.0 * params.half_width_bar * PA_PER_BAR
-        self._r = [i * radius / plays for i in range(1, plays + 1)]
-        self._w = 1.0 / (plays + 1)
-        self._y = [[0.0] * plays for _ in range(self.n)]
-        self._felt = [0.0] * self.n
-
-    @property
-    def state_pa(self) -> FArray:
-        """Felt pressure after the latest sample [Pa] (a copy)."""
-        return np.array(self._felt)
+        #: Play radii r_i [Pa] (empty when disabled).
+        self.radii_pa: FArray = np.array([i * radius / plays for i in range(1, plays + 1)])
+        #: Play outputs y_i [Pa] per joint, (n, plays), and the felt pressure after the latest
+        #: sample [Pa] per joint, (n,); both updated in place.
+        self.plays_pa: FArray = np.zeros((self.n, plays))
+        self.felt_pa: FArray = np.zeros(self.n)
 
     def reset(self, p0: ArrayLike = 0.0) -> None:
         """Start from felt pressure p0 [Pa] (scalar or (n,)), e.g. the regulator's pressure."""
-        self._felt = np.broadcast_to(np.asarray(p0, dtype=float), (self.n,)).tolist()
-        self._y = [[p] * len(self._r) for p in self._felt]
-
-    def apply_list(self, p_all: list[float]) -> list[float]:
-        """Felt pressures [Pa] for one sample of chamber pressures [Pa], as a list.
-
-        Plain floats: for four joints and a few plays cheaper than numpy's per-call overhead.
-        """
-        if not self.params.enabled:
-            self._felt = list(p_all)
-            return self._felt
-        felt = []
-        radii, r_max = self._r, self._r[-1]
-        for yj, p in zip(self._y, p_all, strict=True):
-            total = p
-            if p >= r_max:  # every band clear of zero: the plain play operators
-                for i, r in enumerate(radii):
-                    y = yj[i]
-                    if y < p - r:
-                        y = yj[i] = p - r
-                    elif y > p + r:
-                        y = yj[i] = p + r
-                    total += y
-            else:  # bands narrowed near zero: an empty muscle feels nothing
-                for i, r in enumerate(radii):
-                    lo, hi = (p - r, p + r) if p > r else (0.0, 2.0 * p)
-                    y = yj[i]
-                    y = yj[i] = lo if y < lo else (hi if y > hi else y)
-                    total += y
-            felt.append(total * self._w)
-        self._felt = felt
-        return felt
+        self.felt_pa[:] = np.broadcast_to(np.asarray(p0, dtype=float), (self.n,))
+        self.plays_pa[:] = self.felt_pa[:, None]
 
     def apply(self, p_sub: FArray, out: FArray) -> FArray:
         """Felt pressures [Pa] (m, n) into ``out`` for chamber pressures p_sub [Pa] (m, n)."""
-        for p, out_j in zip(np.asarray(p_sub, dtype=float).tolist(), out, strict=True):
-            out_j[:] = self.apply_list(p)
+        y, radii, felt = self.plays_pa, self.radii_pa, self.felt_pa
+        for p, out_k in zip(np.asarray(p_sub, dtype=float), out, strict=True):
+            for j in range(self.n):
+                felt[j] = felt_pressure(y[j], radii, p[j])
+            out_k[:] = felt
         return out
+
+
+@kernel
+def felt_pressure(plays_pa: FArray, radii_pa: FArray, p: float) -> float:
+    """One joint's felt pressure [Pa] at chamber pressure p [Pa]; its plays updated in place.
+
+    Each play y_i is clamped into its band [p - r_i, p + r_i], narrowed near zero to
+    [max(p - r_i, 0), p + min(p, r_i)]; the result is (p + sum_i y_i) / (N + 1).
+    """
+    total = p
+    for i in range(radii_pa.shape[0]):
+        r = radii_pa[i]
+        lo, hi = (p - r, p + r) if p > r else (0.0, 2.0 * p)
+        y = plays_pa[i]
+        y = lo if y < lo else (hi if y > hi else y)
+        plays_pa[i] = y
+        total += y
+    return total / (radii_pa.shape[0] + 1)
+
+
+@kernel
+def area_and_slope(
+    alpha: float, beta: float, gamma: float, emax: float, e: float
+) -> tuple[float, float]:
+    """Effective area A [m^2] and dA/deps [m^2] of A(e) = alpha (e - beta)^2 - gamma at e [-].
+
+    e is clipped to [0, emax] (slope 0 outside) and A >= 0 (slope 0 where A is 0).
+    """
+    inside = 0.0 <= e <= emax
+    e = 0.0 if e < 0.0 else (emax if e > emax else e)
+    area = alpha * (e - beta) ** 2 - gamma
+    if area <= 0.0:
+        return 0.0, 0.0
+    return area, (2.0 * alpha * (e - beta) if inside else 0.0)
+
+
+@kernel
+def drift_factor(amplitude: float, omega_rad_s: float, t: float, phase_rad: float) -> float:
+    """Effective-area factor 1 + a sin(omega t + phi) [-] at time t [s]."""
+    return 1.0 + amplitude * math.sin(omega_rad_s * t + phase_rad)
 
 
 class AreaDrift:
     """Slow time variation of the effective area: factor(t) = 1 + a sin(2 pi t / T + phi_j).
 
-    One random phase phi_j per joint, drawn from the run's generator at construction.
+    One random phase phi_j per joint, drawn from the run's generator at construction; the
+    amplitude a is 0 when the drift is disabled.
     """
 
     def __init__(self, params: DriftParams, rng: np.random.Generator, n: int) -> None:
@@ -440,18 +439,12 @@ class AreaDrift:
         self.n = int(n)
         #: Phase of each joint's drift [rad].
         self.phase_rad: FArray = rng.uniform(0.0, 2.0 * math.pi, self.n)
-        self._phases = self.phase_rad.tolist()
-        self._omega = 2.0 * math.pi / params.period_s
-        self._amp = params.relative_amplitude
-
-    def factors(self, t: float) -> list[float]:
-        """Area factor [-] per joint at time t [s], as a list; 1 when disabled."""
-        if not self.params.enabled:
-            return [1.0] * self.n
-        a, wt = self._amp, self._omega * t
-        return [1.0 + a * math.sin(wt + phi) for phi in self._phases]
+        #: Angular frequency 2 pi / T [rad/s] and amplitude a [-] (0 when disabled).
+        self.omega_rad_s = 2.0 * math.pi / params.period_s
+        self.amplitude = params.relative_amplitude if params.enabled else 0.0
 
     def factor(self, t: float, out: FArray) -> FArray:
         """Area factor [-] at time t [s] into ``out`` (n,); 1 when disabled."""
-        out[:] = self.factors(t)
+        for j in range(self.n):
+            out[j] = drift_factor(self.amplitude, self.omega_rad_s, t, self.phase_rad[j])
         return out

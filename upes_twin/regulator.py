@@ -24,11 +24,10 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from upes_twin.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 from upes_twin.errors import ConfigError
+from upes_twin.jit import kernel
 from upes_twin.joints import JOINTS, joint_index
 
 PA_PER_BAR = 1e5
-#: Tolerance of the fast (unclamped) path's bound check [Pa]; far below any physical effect.
-_BOUND_TOL_PA = 1e-6
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 FArray = NDArray[np.float64]
@@ -77,16 +76,43 @@ class RegulatorParams(BaseModel):
     )
 
 
+@kernel
+def first_bad_voltage(u: FArray) -> int:
+    """Index of the first NaN or infinite voltage in u [V], or -1 when all are finite."""
+    for j in range(u.shape[0]):
+        if not -1e300 < u[j] < 1e300:  # NaN and +-inf fail both comparisons or one
+            return j
+    return -1
+
+
+@kernel
+def advance_joint(
+    p: float, v: float, upper: float, u: float, a: FArray, n_substeps: int
+) -> tuple[float, float]:
+    """One joint's pressure p [Pa] and rate v [Pa/s] after holding u [V] for ``n_substeps``.
+
+    u is clamped to 0-10 V; ``a`` is the one-substep transition (a00, a01, b0, a10, a11, b1) of
+    (p, p') <- (p, p', u); after each substep p is clamped to [0, upper] with its rate zeroed.
+    """
+    u = VOLTAGE_MAX_V if u > VOLTAGE_MAX_V else (VOLTAGE_MIN_V if u < VOLTAGE_MIN_V else u)
+    for _ in range(n_substeps):
+        p, v = a[0] * p + a[1] * v + a[2] * u, a[3] * p + a[4] * v + a[5] * u
+        if p > upper:
+            p, v = upper, 0.0
+        elif p < 0.0:
+            p, v = 0.0, 0.0
+    return p, v
+
+
 class Regulator:
-    """The four regulators, stepped exactly (zero-order hold) over the physics substeps.
+    """The regulators of n joints, stepped exactly (zero-order hold) over the physics substeps.
 
     ``advance(u_v, out)`` holds the voltages u [V] (n,) for ``n_substeps`` steps of
     ``dt_physics_s`` and writes the chamber pressure [Pa, gauge] at the end of each substep into
-    ``out`` (n_substeps, n); ``advance_list(u)`` does the same and returns the final pressures as a
-    list (the simulation's per-sample call). The one-substep transition comes once from expm of the
-    augmented system; at each substep the pressure is clamped to [0, min(max_pressure, supply)]
-    and its rate zeroed where clamped. The state is kept in Python floats: for four joints plain
-    float arithmetic costs less than numpy's per-call overhead.
+    ``out`` (n_substeps, n). The one-substep transition comes once from expm of the augmented
+    system; at each substep the pressure is clamped to [0, min(max_pressure, supply)] and its rate
+    zeroed where clamped. The state lives in arrays that the twin's compiled per-sample kernel
+    advances in place (:mod:`upes_twin.drivetrain`), with the same :func:`advance_joint`.
     """
 
     def __init__(
@@ -118,106 +144,70 @@ class Regulator:
             ]
         )
         step = scipy.linalg.expm(aug * self.dt_physics_s)
-        #: One-substep transition (p, p') <- (p, p', u), as Python floats.
-        (self._a00, self._a01, self._b0), (self._a10, self._a11, self._b1) = step[:2].tolist()
-        self._p = [0.0] * n  # pressure [Pa]
-        self._v = [0.0] * n  # its rate [Pa/s]
-        self._supply_pa = [params.supply_pressure_bar * PA_PER_BAR] * n
-        self._hi = [0.0] * n
+        #: One-substep transition (a00, a01, b0, a10, a11, b1) of (p, p') <- (p, p', u).
+        self.transition: FArray = np.ascontiguousarray(step[:2].ravel())
+        #: Chamber pressure [Pa, gauge] and its rate [Pa/s] per joint (advanced in place).
+        self.p_pa: FArray = np.zeros(n)
+        self.rate_pa_s: FArray = np.zeros(n)
+        self._supply_pa = np.full(n, params.supply_pressure_bar * PA_PER_BAR)
+        #: Highest pressure each regulator can deliver, min(max_pressure, supply) [Pa, gauge].
+        self.upper_pa: FArray = np.zeros(n)
         self._update_bounds()
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         """Empty chambers at rest: pressure 0 Pa, rate 0."""
-        self._p = [0.0] * self.n_joints
-        self._v = [0.0] * self.n_joints
+        self.p_pa[:] = 0.0
+        self.rate_pa_s[:] = 0.0
 
     @property
     def pressure_pa(self) -> FArray:
         """Current chamber pressure [Pa, gauge] (n,) (a copy)."""
-        return np.array(self._p)
-
-    @property
-    def pressures(self) -> list[float]:
-        """Current chamber pressures [Pa, gauge] as a list (no copy: do not modify)."""
-        return self._p
+        return self.p_pa.copy()
 
     @property
     def supply_bar(self) -> FArray:
         """Supply pressure of each regulator [bar, gauge] (a copy)."""
-        return np.array(self._supply_pa) / PA_PER_BAR
+        return self._supply_pa / PA_PER_BAR
 
     def set_supply_bar(self, p_bar: float, joint: int | str | None = None) -> None:
         """Set the supply pressure [bar, gauge] of one joint (index or name) or of all (None)."""
         if not (math.isfinite(p_bar) and p_bar > 0):
             raise ConfigError(f"supply pressure must be finite and > 0 bar (got {p_bar})")
         if joint is None:
-            self._supply_pa = [p_bar * PA_PER_BAR] * self.n_joints
+            self._supply_pa[:] = p_bar * PA_PER_BAR
         else:
             j = joint_index(joint) if isinstance(joint, str) else int(joint)
             if not 0 <= j < self.n_joints:
                 raise ConfigError(f"joint index {joint} out of range 0-{self.n_joints - 1}")
             self._supply_pa[j] = p_bar * PA_PER_BAR
         self._update_bounds()
-        for j in range(self.n_joints):
-            if self._p[j] > self._hi[j]:
-                self._p[j] = self._hi[j]
-                self._v[j] = 0.0
+        over = self.p_pa > self.upper_pa
+        self.p_pa[over] = self.upper_pa[over]
+        self.rate_pa_s[over] = 0.0
 
     def _update_bounds(self) -> None:
-        cap = self.params.max_pressure_bar * PA_PER_BAR
-        self._hi = [min(s, cap) for s in self._supply_pa]
+        np.minimum(self._supply_pa, self.params.max_pressure_bar * PA_PER_BAR, out=self.upper_pa)
 
-    # -- the hot path ---------------------------------------------------------------------------
-    def advance_list(self, u_v: list[float]) -> list[float]:
-        """Hold u [V] (n,) over the substeps; the final pressures [Pa, gauge] as a list.
+    # -- stepping -----------------------------------------------------------------------------
+    def advance(self, u_v: ArrayLike, out: FArray) -> FArray:
+        """Hold u [V] (n,) over the substeps; pressures [Pa, gauge] at each substep into out (m, n).
 
         u is clamped to 0-10 V; NaN or infinite u raises ConfigError naming the joint.
         """
-        a00, a01, b0, a10, a11, b1 = (
-            self._a00,
-            self._a01,
-            self._b0,
-            self._a10,
-            self._a11,
-            self._b1,
-        )
-        p_all, v_all, hi_all = self._p, self._v, self._hi
-        for j, u in enumerate(u_v):
-            if not -1e300 < u < 1e300:  # NaN and +-inf fail both comparisons or one
-                self._check_voltage(u_v)
-            u = VOLTAGE_MAX_V if u > VOLTAGE_MAX_V else (VOLTAGE_MIN_V if u < VOLTAGE_MIN_V else u)
-            p, v, hi = p_all[j], v_all[j], hi_all[j]
-            for _ in range(self.n_substeps):
-                p, v = a00 * p + a01 * v + b0 * u, a10 * p + a11 * v + b1 * u
-                if p > hi:
-                    p, v = hi, 0.0
-                elif p < 0.0:
-                    p, v = 0.0, 0.0
-            p_all[j], v_all[j] = p, v
-        return p_all
-
-    def advance(self, u_v: FArray, out: FArray) -> FArray:
-        """Hold u [V] (n,) over the substeps; pressures [Pa, gauge] at each substep into out (m, n).
-
-        u is clamped to 0-10 V; NaN or infinite u raises ConfigError.
-        """
-        u = [float(x) for x in u_v]
-        substeps = self.n_substeps
-        self.n_substeps = 1
-        try:
-            for row in out:
-                row[:] = self.advance_list(u)
-        finally:
-            self.n_substeps = substeps
+        u = np.asarray(u_v, dtype=float)
+        self.check_voltages(u)
+        p, v, upper, a = self.p_pa, self.rate_pa_s, self.upper_pa, self.transition
+        for row in out:
+            for j in range(self.n_joints):
+                p[j], v[j] = advance_joint(p[j], v[j], upper[j], u[j], a, 1)
+            row[:] = p
         return out
 
-    def _check_voltage(self, u_v: ArrayLike) -> None:
-        """ConfigError naming the first joint whose voltage is NaN or infinite."""
-        u = np.asarray(u_v, dtype=float)
-        bad = np.flatnonzero(~np.isfinite(u))
-        if bad.size == 0:
+    def check_voltages(self, u: FArray) -> None:
+        """ConfigError naming the first joint whose voltage [V] is NaN or infinite."""
+        j = first_bad_voltage(u)
+        if j < 0:
             return
-        j = int(bad[0])
         name = JOINTS[j] if self.n_joints == len(JOINTS) else f"joint {j}"
         raise ConfigError(f"regulator voltage for {name} is {u[j]}; allowed: finite, 0-10 V")

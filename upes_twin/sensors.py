@@ -5,8 +5,10 @@ JS-101 amplifier 0-10 V, Kübler 8.2470.1212.G121 absolute encoder, NI myRIO-190
 User Guide and Specifications (MSP connector C analog inputs: +-10 V, 12 bit, LSB 20 V / 2^12 =
 4.883 mV, readings -2048..+2047 LSB).
 
-Per-sample methods write into preallocated ``out=`` arrays of shape (n,) and allocate nothing;
-the load cell's noise comes from blocks pre-drawn from the run's generator.
+Per-sample methods write into preallocated ``out=`` arrays of shape (n,); the per-joint
+arithmetic is compiled (:func:`load_cell_reading`, :func:`encoder_reading`) and shared with the
+twin's per-sample kernel. The load cell's noise comes from blocks pre-drawn from the run's
+generator.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from upes_twin.errors import ConfigError
+from upes_twin.jit import kernel
 
 #: Standard gravity [m/s^2] (kg of load-cell capacity -> N).
 G0_M_S2 = 9.80665
@@ -90,6 +93,24 @@ class EncoderParams(BaseModel):
     )
 
 
+@kernel
+def load_cell_reading(
+    force_n: float, error_lsb: float, counts_per_n: float, lsb_n: float, lo: float, hi: float
+) -> float:
+    """Reported force [N]: the code round(F / lsb + error) clipped to [lo, hi], times lsb.
+
+    ``error_lsb`` is the channel's offset plus noise in LSB; rounding is half to even.
+    """
+    code = round(force_n * counts_per_n + error_lsb)
+    return (hi if code > hi else (lo if code < lo else code)) * lsb_n
+
+
+@kernel
+def encoder_reading(angle_rad: float, counts_per_rad: float, lsb_rad: float) -> float:
+    """Reported angle [rad]: floor(angle / lsb) counts times lsb."""
+    return math.floor(angle_rad * counts_per_rad) * lsb_rad
+
+
 class LoadCell:
     """Measured cable force [N] as the controller sees it through the amplifier and the ADC.
 
@@ -112,14 +133,16 @@ class LoadCell:
         #: ADC step [V] and the force it stands for [N].
         self.lsb_v = 2.0 * params.adc_range_v / 2**params.adc_bits
         self.lsb_n = self.lsb_v * self.sensitivity_n_per_v
-        self._inv_lsb = 1.0 / self.lsb_n
-        self._code_min = -float(2 ** (params.adc_bits - 1))
-        self._code_max = float(2 ** (params.adc_bits - 1) - 1)
+        #: ADC codes per newton [1/N] and the lowest and highest code [-].
+        self.counts_per_n = 1.0 / self.lsb_n
+        self.code_min = -float(2 ** (params.adc_bits - 1))
+        self.code_max = float(2 ** (params.adc_bits - 1) - 1)
         #: Noise standard deviation referred to the force [N].
         self.noise_rms_n = params.noise_rms_v * self.sensitivity_n_per_v
         self._offset = np.zeros(self.n)
-        self._block = np.empty((int(block), self.n))  # (offset + noise) in LSB
-        self._rows = list(self._block)
+        #: Pre-drawn (offset + noise) of the coming samples in LSB, (block, n); row
+        #: :meth:`next_row` is the next sample's.
+        self.error_lsb: FArray = np.empty((int(block), self.n))
         self._k = 0
         self.reset()
 
@@ -131,7 +154,7 @@ class LoadCell:
     @property
     def range_n(self) -> tuple[float, float]:
         """Lowest and highest force the ADC can report [N]."""
-        return self._code_min * self.lsb_n, self._code_max * self.lsb_n
+        return self.code_min * self.lsb_n, self.code_max * self.lsb_n
 
     def reset(self) -> None:
         """Draw this run's offsets and the first noise block from the generator."""
@@ -142,29 +165,27 @@ class LoadCell:
         self._refill()
 
     def _refill(self) -> None:
-        block = self._block
+        block = self.error_lsb
         self._rng.standard_normal(out=block)
-        np.multiply(block, self.noise_rms_n * self._inv_lsb, out=block)
-        np.add(block, self._offset * self._inv_lsb, out=block)
-        self._rows = block.tolist()  # Python floats: the per-sample path does float arithmetic
+        np.multiply(block, self.noise_rms_n * self.counts_per_n, out=block)
+        np.add(block, self._offset * self.counts_per_n, out=block)
         self._k = 0
 
-    def measure_list(self, true_force_n: list[float]) -> list[float]:
-        """Measured forces [N] for the true cable forces [N], one sample, as a list."""
-        if self._k == len(self._rows):
+    def next_row(self) -> int:
+        """Row of :attr:`error_lsb` for the next sample (a new block is drawn when used up)."""
+        if self._k == self.error_lsb.shape[0]:
             self._refill()
-        noise = self._rows[self._k]
         self._k += 1
-        inv, lsb, lo, hi = self._inv_lsb, self.lsb_n, self._code_min, self._code_max
-        out = []
-        for f, e in zip(true_force_n, noise, strict=True):
-            code = round(f * inv + e)
-            out.append((hi if code > hi else (lo if code < lo else code)) * lsb)
-        return out
+        return self._k - 1
 
     def measure(self, true_force_n: ArrayLike, out: FArray) -> FArray:
-        """Measured force [N] (n,) into ``out`` for the true cable force [N] (n,)."""
-        out[:] = self.measure_list(np.asarray(true_force_n, dtype=float).tolist())
+        """Measured force [N] (n,) into ``out`` for the true cable force [N] (n,), one sample."""
+        force = np.asarray(true_force_n, dtype=float)
+        error = self.error_lsb[self.next_row()]
+        for j in range(self.n):
+            out[j] = load_cell_reading(
+                force[j], error[j], self.counts_per_n, self.lsb_n, self.code_min, self.code_max
+            )
         return out
 
 
@@ -181,14 +202,12 @@ class Encoder:
         #: Counts per revolution [-] and the angle of one count [rad].
         self.counts_per_rev = 2**params.resolution_bits
         self.lsb_rad = 2.0 * math.pi / self.counts_per_rev
-        self._inv_lsb = 1.0 / self.lsb_rad
-
-    def measure_list(self, angle_rad: list[float]) -> list[float]:
-        """Quantised angles [rad] for the true joint angles [rad], as a list."""
-        inv, lsb = self._inv_lsb, self.lsb_rad
-        return [math.floor(a * inv) * lsb for a in angle_rad]
+        #: Counts per radian [1/rad].
+        self.counts_per_rad = 1.0 / self.lsb_rad
 
     def measure(self, angle_rad: ArrayLike, out: FArray) -> FArray:
         """Quantised angle [rad] into ``out`` for the true joint angle [rad]."""
-        out[:] = self.measure_list(np.atleast_1d(np.asarray(angle_rad, dtype=float)).tolist())
+        angle = np.atleast_1d(np.asarray(angle_rad, dtype=float))
+        for j in range(angle.size):
+            out[j] = encoder_reading(angle[j], self.counts_per_rad, self.lsb_rad)
         return out

@@ -16,7 +16,8 @@ Per sample, in batch over the joints:
    ``forcerange`` keeps it a pull;
 5. after the physics steps the load cell and the encoders sample the new state.
 
-No Python runs per physics step: one ``mj_step(nstep=substeps)`` call per sample.
+Steps 1-4 and 5 are the two compiled kernels of :mod:`upes_twin.drivetrain`; no Python runs per
+physics step (one ``mj_step(nstep=substeps)`` call per sample).
 """
 
 from __future__ import annotations
@@ -24,15 +25,15 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from upes_twin.drivetrain import after_physics, before_physics
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS, joint_index
-from upes_twin.model import ModelIndex, build_model
+from upes_twin.model import build_model
 from upes_twin.params import TwinParams
 from upes_twin.pma import AreaDrift, PressureHysteresis, make_pma, rest_lengths_m
 from upes_twin.regulator import Regulator
 from upes_twin.sensors import Encoder, LoadCell
 
-PA_PER_BAR = 1e5
 N_JOINTS = len(JOINTS)
 #: Rows of :attr:`Twin.observation`, one column per joint.
 OBSERVATION = (
@@ -43,14 +44,6 @@ OBSERVATION = (
     "joint_angle_rad",
     "measured_angle_rad",
 )
-
-
-def _fast_index(ids: np.ndarray) -> slice | np.ndarray:
-    """A slice when the indices are contiguous (cheaper to read and write than fancy indexing)."""
-    ids = np.asarray(ids)
-    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-        return slice(int(ids[0]), int(ids[0]) + ids.size)
-    return ids
 
 
 class Twin:
@@ -69,26 +62,20 @@ class Twin:
         self.data = mujoco.MjData(self.model)
         self.substeps = p.simulation.substeps
         self.dt = p.simulation.control_dt_s
-        idx: ModelIndex = self.index
-        self._pma_ids = np.asarray(idx.pma_actuator_id)
-        self._act_adr = _fast_index(self.model.actuator_actadr[self._pma_ids])
-        self._tendon_ids = _fast_index(idx.tendon_id)
-        self._qpos_adr = _fast_index(idx.qpos_adr)
         self._pma_length = rest_lengths_m(p.pma)
-        self._cable_rest = np.asarray(idx.cable_length_at_rest_m, dtype=float)
         self.pma = make_pma(p.pma, self._pma_length)
         self.regulator = Regulator(p.regulator, self.dt, 1, N_JOINTS)
         self.hysteresis = PressureHysteresis(p.hysteresis, N_JOINTS)
         self.load_cell: LoadCell
+        self.drift: AreaDrift
         self.encoder = Encoder(p.encoder)
-        self._felt_list = [0.0] * N_JOINTS
-        self._inv_dt = 1.0 / self.dt
-        # Flat view of the actuator gains: the PMAs' (g0, g1) are written in one fancy assignment.
-        self._gain_flat = self.model.actuator_gainprm.reshape(-1)
-        width = self.model.actuator_gainprm.shape[1]
-        self._gain_idx = np.ravel([(a * width, a * width + 1) for a in self._pma_ids])
-        self._l0_list = self._pma_length.tolist()
-        self._rest_list = self._cable_rest.tolist()
+        # Per-sample buffers shared with the compiled kernels (changed in place).
+        self._u = np.zeros(N_JOINTS)  # regulator voltages [V]
+        self._time_s = np.zeros(1)  # time of the sample [s]
+        self._noise_row = np.zeros(1, dtype=np.int64)  # the load cell's pre-drawn error row
+        self._eps = np.zeros(N_JOINTS)  # contraction of the latest sample [-]
+        self._tendon_length = np.zeros(N_JOINTS)  # cable length of the latest sample [m]
+        self._sample = np.zeros((len(OBSERVATION), N_JOINTS))
         self.reset(seed)
 
     # -- run control -------------------------------------------------------------------------
@@ -105,18 +92,78 @@ class Twin:
                 for n in JOINTS
             ]
         )
-        d.qpos[self._qpos_adr] = posture
+        d.qpos[self.index.qpos_adr] = posture
         self._set_wearer(posture)
         self.regulator.reset()
-        self.hysteresis.reset(self.regulator.pressure_pa)
-        self._felt_list = self.hysteresis.state_pa.tolist()
+        self.hysteresis.reset(self.regulator.p_pa)
         self.drift = AreaDrift(p.drift, rng, N_JOINTS)
         self.load_cell = LoadCell(p.load_cell, rng, N_JOINTS)
-        d.ctrl[self._pma_ids] = 0.0
+        self._bind_kernels()
+        d.ctrl[self.index.pma_actuator_id] = 0.0
         mujoco.mj_forward(m, d)
         self._samples = 0
         self.time = 0.0
-        self._sample()
+        self._read_sensors()
+
+    def _bind_kernels(self) -> None:
+        """The kernels' arguments, fixed for the run (arrays are shared, not copied)."""
+        m, d, idx = self.model, self.data, self.index
+        reg, hyst, drift, cell, enc = (
+            self.regulator,
+            self.hysteresis,
+            self.drift,
+            self.load_cell,
+            self.encoder,
+        )
+        pma_ids = np.asarray(idx.pma_actuator_id, dtype=np.int64)
+        self._before_args = (
+            self._u,
+            reg.p_pa,
+            reg.rate_pa_s,
+            reg.upper_pa,
+            reg.transition,
+            reg.n_substeps,
+            hyst.plays_pa,
+            hyst.radii_pa,
+            hyst.felt_pa,
+            self.pma.quadratic,
+            float(self.pma.params.max_contraction),
+            self._pma_length,
+            float(drift.amplitude),
+            float(drift.omega_rad_s),
+            drift.phase_rad,
+            self._time_s,
+            self._eps,
+            self._tendon_length,
+            d.act,
+            m.actuator_actadr[pma_ids].astype(np.int64),
+            d.ctrl,
+            pma_ids,
+            m.actuator_gainprm,
+            1.0 / self.dt,
+        )
+        self._after_args = (
+            d.actuator_force,
+            d.ten_length,
+            d.qpos,
+            pma_ids,
+            np.asarray(idx.tendon_id, dtype=np.int64),
+            np.asarray(idx.qpos_adr, dtype=np.int64),
+            np.asarray(idx.cable_length_at_rest_m, dtype=float),
+            self._pma_length,
+            cell.error_lsb,
+            self._noise_row,
+            cell.counts_per_n,
+            cell.lsb_n,
+            cell.code_min,
+            cell.code_max,
+            enc.counts_per_rad,
+            enc.lsb_rad,
+            reg.p_pa,
+            self._eps,
+            self._tendon_length,
+            self._sample,
+        )
 
     def _set_wearer(self, posture: np.ndarray) -> None:
         """Wearer's servo gains, posture targets and the torque that holds the posture."""
@@ -139,67 +186,28 @@ class Twin:
 
     # -- the hot path ---------------------------------------------------------------------------
     def step(self, voltages: np.ndarray | list[float]) -> None:
-        """Advance one control sample with the regulator voltages [V] held (JOINTS order).
-
-        Plain-float arithmetic on four joints: cheaper than numpy's per-call overhead here.
-        """
-        u = voltages.tolist() if isinstance(voltages, np.ndarray) else list(voltages)
-        if len(u) != N_JOINTS:
+        """Advance one control sample with the regulator voltages [V] held (JOINTS order)."""
+        if len(voltages) != N_JOINTS:
             raise ConfigError(
-                f"step: expected {N_JOINTS} voltages ({', '.join(JOINTS)}), got {len(u)}"
+                f"step: expected {N_JOINTS} voltages ({', '.join(JOINTS)}), got {len(voltages)}"
             )
-        pressure = self.regulator.advance_list(u)  # ConfigError on a NaN voltage
-        felt_start = self._felt_list
-        felt_end = self._felt_list = self.hysteresis.apply_list(pressure)
-        inv_dt = self._inv_dt
-        d = self.data
-        d.act[self._act_adr] = felt_start
-        d.ctrl[self._pma_ids] = [
-            (b - a) * inv_dt for a, b in zip(felt_start, felt_end, strict=True)
-        ]
-        self._gain_flat[self._gain_idx] = self._pma_gains()
-        mujoco.mj_step(self.model, d, nstep=self.substeps)
+        self._u[:] = voltages
+        self._time_s[0] = self.time
+        if before_physics(*self._before_args) >= 0:
+            self.regulator.check_voltages(self._u)  # raises ConfigError naming the joint
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self._samples += 1
         self.time = self._samples * self.dt
-        self._sample()
+        self._read_sensors()
 
-    def _pma_gains(self) -> list[float]:
-        """The PMA actuators' affine gains (g0, g1) per joint, flat: F = p (g0 + g1 x).
-
-        With gear -1 the actuator length is x = -L (L the cable tendon length) and the
-        contraction is eps = (L_rest - L) / L0, so A(eps) ~ A0 + A1 (eps - eps0)
-        = (A0 + A1 L / L0) + (A1 / L0) x with A0, A1 at the current contraction; both scaled by
-        the slow drift of the effective area.
-        """
-        area, slope = self.pma.area_and_slope(self._eps_list)
-        gains = []
-        for f, a, s, l0, t in zip(
-            self.drift.factors(self.time), area, slope, self._l0_list, self._ten_list, strict=True
-        ):
-            g1 = f * s / l0
-            gains += (f * a + g1 * t, g1)
-        return gains
-
-    def _sample(self) -> None:
+    def _read_sensors(self) -> None:
         """Sample the sensors at the end of a control period (what the controller sees next)."""
-        d = self.data
-        tension = d.actuator_force[self._pma_ids].tolist()
-        ten = self._ten_list = d.ten_length[self._tendon_ids].tolist()
-        self._eps_list = [
-            (r - t) / l0 for r, t, l0 in zip(self._rest_list, ten, self._l0_list, strict=True)
-        ]
-        angle = d.qpos[self._qpos_adr].tolist()
-        #: Load-cell forces [N] of the latest sample as a list (what the controllers read).
-        self.measured = self.load_cell.measure_list(tension)
+        self._noise_row[0] = self.load_cell.next_row()
+        after_physics(*self._after_args)
         #: The latest sample as fresh lists, one per OBSERVATION row (cheap to keep per sample).
-        self.sample = (
-            self.measured,
-            tension,
-            [p / PA_PER_BAR for p in self.regulator.pressures],
-            self._eps_list,
-            angle,
-            self.encoder.measure_list(angle),
-        )
+        self.sample = self._sample.tolist()
+        #: Load-cell forces [N] of the latest sample as a list (what the controllers read).
+        self.measured = self.sample[0]
 
     @property
     def observation(self) -> np.ndarray:
