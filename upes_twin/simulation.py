@@ -119,16 +119,6 @@ def run(
         ).model_dump()
     driven = [JOINTS[j] for j, _ in ctrls]
     # Python lists of floats: the controllers do float arithmetic, not numpy scalar arithmetic.
-    refs = [
-        (
-            j,
-            c.update,
-            desired[:, j, 0].tolist(),
-            desired[:, j, 1].tolist(),
-            desired[:, j, 2].tolist(),
-        )
-        for j, c in ctrls
-    ]
     events = _schedule(scn, n, dt)
     dof = twin.index.dof_adr
     applied = twin.data.qfrc_applied
@@ -171,17 +161,28 @@ def run(
         k0 = k1
 
     u = [0.0] * len(JOINTS)
-    signal_fns = [c.signals for _, c in ctrls]
+    # Per driven joint: its update and signals methods, where its signals go, its reference.
+    loops = [
+        (
+            j,
+            c.update,
+            c.signals,
+            rows.append,
+            desired[:, j, 0].tolist(),
+            desired[:, j, 1].tolist(),
+            desired[:, j, 2].tolist(),
+        )
+        for (j, c), rows in zip(ctrls, sigs, strict=True)
+    ]
     step, append_sample, append_volts = twin.step, samples.append, volts.append
     next_event = events[0][0] if events else n
     for k in range(n):
         append_sample(twin.sample)
         y = twin.measured
         tk = times[k]
-        for j, update, xd, vd, ad in refs:
+        for j, update, signals_of, keep, xd, vd, ad in loops:
             u[j] = update(tk, y[j], xd[k], vd[k], ad[k])
-        for rows, signal in zip(sigs, signal_fns, strict=True):
-            rows.append(signal())
+            keep(signals_of())
         append_volts(tuple(u))
         if k == next_event:
             while events and events[0][0] == k:
