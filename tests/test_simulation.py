@@ -131,6 +131,22 @@ def test_a_scenario_needs_a_trajectory_or_assist_modes_not_both():
                 "joint": [{"name": "left_elbow", "trajectory": [{"kind": "step", "to": 5.0}]}],
             }
         )
-    scn = parse_scenario({**base, "duration_s": 1.0, "assist_modes": {"intent": "nope"}})
-    with pytest.raises(ConfigError, match="nope"):
-        run(scn)
+
+
+@pytest.mark.parametrize(
+    ("assist_modes", "message"),
+    [
+        ({"intent": "nope"}, "x: assist_modes.intent: unknown intent source 'nope'; installed: "),
+        (
+            {"intent_params": {"gesture_modes": {"fist": "turbo"}}},
+            "gesture_modes.fist: unknown mode 'turbo'; allowed: off, light",
+        ),
+        ({"modes": {"initial_mode": "turbo"}}, "x: assist_modes.modes.*turbo"),
+    ],
+)
+def test_a_wrong_assist_mode_setup_fails_when_the_scenario_loads(assist_modes, message):
+    from upes_twin.errors import ConfigError
+
+    data = {"name": "x", "duration_s": 1.0, "joint": [{"name": "left_elbow"}]}
+    with pytest.raises(ConfigError, match=message):
+        parse_scenario({**data, "assist_modes": assist_modes})

@@ -167,9 +167,37 @@ def resolve(name_or_path: str) -> Path:
 def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
     """Validate scenario data; ConfigError naming the source and the field."""
     try:
-        return Scenario.model_validate(data)
+        scn = Scenario.model_validate(data)
     except ValidationError as err:
         raise ConfigError(format_validation_error(err, source)) from None
+    if scn.assist_modes is not None:
+        check_assist_modes(scn.assist_modes, f"{source or scn.name}: assist_modes")
+    return scn
+
+
+def check_assist_modes(spec: AssistModes, where: str) -> None:
+    """ConfigError now, not mid-run, if the modes, the intent source or its gesture map is wrong.
+
+    Every mode that a gesture maps to must be one of the mode manager's presets.
+    """
+    from upes_twin import intent
+    from upes_twin.modes import ModeParams
+
+    try:
+        presets = ModeParams(**spec.modes).presets
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, f"{where}.modes")) from None
+    try:
+        intent.source_class(spec.intent)
+    except ConfigError as err:
+        raise ConfigError(f"{where}.intent: {err}") from None
+    params = intent.source_params(spec.intent, spec.intent_params, where)
+    for gesture, mode in getattr(params, "gesture_modes", {}).items():
+        if mode is not None and mode not in presets:
+            raise ConfigError(
+                f"{where}.intent_params.gesture_modes.{gesture}: unknown mode {mode!r}; "
+                f"allowed: {', '.join(presets)}, or null (no change)"
+            )
 
 
 def load_scenario(name_or_path: str) -> tuple[Scenario, Path]:
