@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import pytest
 import rerun as rr
 from numpy.testing import assert_allclose, assert_array_equal
@@ -356,7 +357,7 @@ def test_save_keeps_old_file_on_failure(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("simulated failure while logging")
 
-    monkeypatch.setattr(recording, "log_run", boom)
+    monkeypatch.setattr(recording, "log_chunk", boom)
     with pytest.raises(RuntimeError):
         recording.save_run(_synthetic("noload_shoulder_140", 0.5), path, scene=False)
     assert path.read_bytes() == b"previous recording"
@@ -403,3 +404,87 @@ def test_real_run_recording(tmp_path):
     assert v.shape == (len(res.t),)
     assert_array_equal(v, res.series("measured_force_N")[:, j])
     assert "/world/left/shoulder/cable" in _entities(path)
+
+
+def _content(path) -> dict[tuple[str, str, bool], list]:
+    """Per (entity, component, static): the rows as (time [ns], value), sorted by time; static
+    components keep their last value (what the viewer shows). Chunking and row ids left out."""
+    out: dict[tuple[str, str, bool], list] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == "/__properties":
+            continue  # the recording's start time differs
+        rb = chunk.to_record_batch()
+        times = (
+            rb.column(recording.TIMELINE).cast(pa.int64()).to_pylist()
+            if recording.TIMELINE in rb.schema.names
+            else [None] * rb.num_rows
+        )
+        for field in rb.schema:
+            if field.metadata.get(b"rerun:kind") != b"data":
+                continue
+            rows = out.setdefault((chunk.entity_path, field.name, chunk.is_static), [])
+            rows.extend(zip(times, rb.column(field.name).to_pylist(), strict=True))
+    for key, rows in out.items():
+        rows.sort(key=lambda row: -1 if row[0] is None else row[0])
+        if key[2]:
+            del rows[:-1]
+    return out
+
+
+def test_recorder_fed_during_a_run_equals_save_run(tmp_path, model):
+    """A RunRecorder fed by a run's callbacks writes what save_run writes after the run."""
+    res = _synthetic("bilateral_260", duration_s=1.0)
+    n = len(res.t)
+    with recording.RunRecorder(tmp_path / "live.rrd", res.driven, model=model) as recorder:
+        for k1 in range(100, n + 100, 100):  # run() calls back every 0.5 s of simulated time
+            recorder.on_chunk(res, k1 - 100, min(n, k1))
+        recorder.finish(res)
+    saved = recording.save_run(res, tmp_path / "after.rrd", model=model)
+    recording.verify_rrd(tmp_path / "live.rrd")
+    live, after = _content(tmp_path / "live.rrd"), _content(saved)
+    assert live.keys() == after.keys()
+    assert live == after
+    assert not list(tmp_path.glob(".*.tmp")), "temporary file left behind"
+
+
+def test_recorder_failure_leaves_old_file(tmp_path, monkeypatch, model):
+    """An error while recording (here: while sending the samples) leaves --save's old file."""
+    path = tmp_path / "run.rrd"
+    path.write_bytes(b"previous recording")
+    res = _synthetic("noload_shoulder_140", 0.5)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("simulated failure while logging")
+
+    monkeypatch.setattr(recording, "make_chunks", boom)
+    with pytest.raises(RuntimeError), recording.RunRecorder(path, res.driven, model=model) as rec:
+        rec.on_chunk(res, 0, 50)
+        rec.finish(res)
+    assert path.read_bytes() == b"previous recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("upes_twin.model") is None,
+    reason="upes_twin.model not in the tree yet",
+)
+def test_run_recorded_equals_save_run_and_is_atomic(tmp_path):
+    """What `upes-twin run --save` does (record while running) writes the same recording as
+    save_run after the run; a run that fails halfway leaves the old file and no temporary."""
+    scn, where = load_scenario("noload_shoulder_140")
+    scn = scn.model_copy(update={"duration_s": 1.0})
+    path = tmp_path / "run.rrd"
+    res = recording.run_recorded(scn, where, path)
+    recording.verify_rrd(path)
+    assert _content(path) == _content(recording.save_run(res, tmp_path / "after.rrd"))
+
+    before = path.read_bytes()
+
+    def fail_halfway(result, k0, k1):
+        if k1 > len(result.t) // 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        recording.run_recorded(scn, where, path, on_chunk=fail_halfway)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["after.rrd", "run.rrd"]

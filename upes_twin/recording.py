@@ -1,8 +1,10 @@
 """A run in Rerun: the paper's three panels per driven joint, the device in 3D, and its setup.
 
 Everything time-varying is sent column-wise on the ``sim_time`` timeline (simulated seconds):
-``Chunk.from_columns`` per entity, one ``send_chunks`` per range of samples (the columnar path of
-``send_columns``, one call for all entities; never one ``rr.log`` per sample).
+the columns of all entities in one Arrow record batch that Rerun splits into one chunk per entity
+(:func:`upes_twin.scene3d.make_chunks`, the columnar path of ``send_columns``), one
+``send_chunks`` per range of samples; never one ``rr.log`` per sample. The static parts are
+logged once, one ``rec.log`` per entity (the recording's batcher thread builds their chunks).
 
 Per driven joint ``<joint>`` (units in each series' name):
 
@@ -21,7 +23,10 @@ itself.
 A run loop can stream while it runs: :func:`log_static` once, then :func:`log_chunk` for each new
 range of samples (e.g. every 0.1 s of simulated time; ``log_chunk`` reads only rows ``k0:k1`` of
 the result's arrays, so a RunResult around preallocated arrays works), then :func:`log_info` once
-the metrics are known.
+the metrics are known. :class:`RunRecorder` writes an .rrd file started with the run
+(:func:`run_recorded`, ``upes-twin run --save``): Rerun encodes and writes on its own threads, so
+what it sends is written on the second core while Python goes on. :func:`save_run` records a
+finished run the same way.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ import os
 import subprocess
 import sys
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -38,11 +43,19 @@ import numpy as np
 import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
-from rerun.chunk import Chunk
 
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
-from upes_twin.scene3d import TIMELINE, SceneLogger
+from upes_twin.scenario import Scenario
+from upes_twin.scene3d import (
+    TIMELINE,
+    EntityColumn,
+    SceneLogger,
+    archetype_columns,
+    log_static_columns,
+    make_chunks,
+    split_columns,
+)
 from upes_twin.simulation import RunResult
 from upes_twin.twin import OBSERVATION
 
@@ -70,6 +83,10 @@ _ROW = {name: i for i, name in enumerate(OBSERVATION)}
 
 #: Frame rate of the 3D view [Hz]; the plots keep every 200 Hz sample.
 SCENE_RATE_HZ = 50.0
+#: Simulated seconds between the run's callbacks while recording (:func:`run_recorded`).
+RECORD_CHUNK_S = 0.5
+#: The component of a scalar series (its descriptor; the values are built directly in Arrow).
+_SCALARS = next(iter(rr.Scalars.columns(scalars=[0.0]))).descriptor
 
 
 def plot_path(joint: str, *parts: str) -> str:
@@ -318,26 +335,39 @@ def metrics_markdown(result: RunResult) -> str:
     return "\n".join(text) + "\n"
 
 
-def log_info(result: RunResult, rec: rr.RecordingStream) -> None:
-    """Scenario, parameters and metrics as static markdown at ``/info/...``."""
-    md = "text/markdown"
-    rec.log(
-        "/info/scenario", rr.TextDocument(scenario_markdown(result), media_type=md), static=True
-    )
-    rec.log("/info/params", rr.TextDocument(params_markdown(result), media_type=md), static=True)
-    rec.log("/info/metrics", rr.TextDocument(metrics_markdown(result), media_type=md), static=True)
+#: The info documents, ``/info/<name>``, and what writes each.
+INFO_DOCS = {"scenario": scenario_markdown, "params": params_markdown, "metrics": metrics_markdown}
+
+
+def info_columns(result: RunResult, names: Sequence[str] = tuple(INFO_DOCS)) -> list[EntityColumn]:
+    """The info documents ``names`` (all by default) as static markdown at ``/info/<name>``."""
+    return [
+        col
+        for name in names
+        for col in archetype_columns(
+            f"/info/{name}", rr.TextDocument(INFO_DOCS[name](result), media_type="text/markdown")
+        )
+    ]
+
+
+def log_info(
+    result: RunResult, rec: rr.RecordingStream, names: Sequence[str] = tuple(INFO_DOCS)
+) -> None:
+    """Log :func:`info_columns`, static."""
+    log_static_columns(rec, info_columns(result, names))
 
 
 # -- logging a run -----------------------------------------------------------------------------
 def _scene(result: RunResult, model: Any) -> SceneLogger:
     """A SceneLogger for ``model``: (MjModel, ModelIndex), an MjModel with joints named as JOINTS,
-    or None to build the run's model from its wearer and load."""
+    or None to build the run's model from its wearer and load (compiled from its spec: the scene
+    needs no ModelIndex, which costs a forward pass)."""
     import mujoco
 
     if model is None:
-        from upes_twin.model import build_model
+        from upes_twin.model import build_spec
 
-        model = build_model(result.params.wearer, result.params.load)
+        model = build_spec(result.params.wearer, result.params.load).compile()
     if isinstance(model, tuple):
         m, index = model
         return SceneLogger(
@@ -355,31 +385,47 @@ def _scene(result: RunResult, model: Any) -> SceneLogger:
     return SceneLogger(model, adr)
 
 
+def _style_columns(result: RunResult) -> list[EntityColumn]:
+    """Every series' name and colour (static rows; one ``SeriesLines.columns`` call each for
+    the coloured series and the others)."""
+    series = [s for joint in result.driven for s in _series(result, joint, slice(0, 0))]
+    colored = [(path, name, color) for path, _, name, color in series if color]
+    plain = [(path, name) for path, _, name, color in series if not color]
+    cols = []
+    if colored:
+        paths, names, colors = zip(*colored, strict=True)
+        cols += split_columns(paths, rr.SeriesLines.columns(names=names, colors=colors))
+    if plain:
+        paths, names = zip(*plain, strict=True)
+        cols += split_columns(paths, rr.SeriesLines.columns(names=names))
+    return cols
+
+
 def log_static(
-    result: RunResult, rec: rr.RecordingStream, *, model: Any = None, scene: bool = True
+    result: RunResult,
+    rec: rr.RecordingStream,
+    *,
+    model: Any = None,
+    scene: bool = True,
+    info: Sequence[str] = tuple(INFO_DOCS),
 ) -> SceneLogger | None:
-    """What does not change over the run: info documents, series names and colours, the 3D
-    geometry. Returns the scene logger to hand to :func:`log_chunk` (None without 3D).
+    """What does not change over the run, all static: the info documents ``info`` (e.g. not yet
+    the metrics, before they exist), series names and colours, the 3D geometry. Returns the scene
+    logger to hand to :func:`log_chunk` (None without 3D).
 
     ``model``: (MjModel, ModelIndex), an MjModel, or None to build the run's model. If the model
     cannot be built the plots are still logged and a warning says why the 3D view is missing.
     """
-    log_info(result, rec)
-    for joint in result.driven:
-        for path, _, name, color in _series(result, joint):
-            rec.log(
-                path,
-                rr.SeriesLines(names=name, colors=color) if color else rr.SeriesLines(names=name),
-                static=True,
-            )
-    if not scene:
-        return None
-    try:
-        logger = _scene(result, model)
-    except Exception as err:  # the plots are worth having without the 3D view
-        warnings.warn(f"3D view skipped: {type(err).__name__}: {err}", stacklevel=2)
-        return None
-    logger.log_static(rec)
+    cols = info_columns(result, info) + _style_columns(result)
+    logger = None
+    if scene:
+        try:
+            logger = _scene(result, model)
+        except Exception as err:  # the plots are worth having without the 3D view
+            warnings.warn(f"3D view skipped: {type(err).__name__}: {err}", stacklevel=2)
+        else:
+            cols += logger.static_columns()
+    log_static_columns(rec, cols)
     return logger
 
 
@@ -391,17 +437,24 @@ def log_chunk(
     *,
     scene: SceneLogger | None = None,
 ) -> None:
-    """Send samples ``k0:k1`` of every series (and of the 3D scene, if given)."""
+    """Send samples ``k0:k1`` of every series (and of the 3D scene, if given).
+
+    The series go first: they are most of the bytes, and Rerun encodes them on its own threads
+    while the 3D frames, most of the Python work, are built.
+    """
     n = len(result.t)
     k0, k1 = max(0, int(k0)), min(n, int(k1))
     if k1 <= k0:
         return
-    index = [rr.TimeColumn(TIMELINE, duration=result.t[k0:k1])]
-    chunks = [
-        Chunk.from_columns(path, index, rr.Scalars.columns(scalars=values))
+    offsets = pa.array(np.arange(k1 - k0 + 1, dtype=np.int32))
+    cols = [
+        (path, _SCALARS, pa.ListArray.from_arrays(offsets, pa.array(values, pa.float64())))
         for joint in result.driven
         for path, values, _, _ in _series(result, joint, slice(k0, k1))
     ]
+    rr.send_chunks(
+        make_chunks(cols, rr.TimeColumn(TIMELINE, duration=result.t[k0:k1])), recording=rec
+    )
     if scene is not None:
         # The 3D view at SCENE_RATE_HZ: plenty for the eye, a quarter of the cost of 200 Hz.
         stride = (
@@ -409,12 +462,9 @@ def log_chunk(
         )
         ks = np.arange(-(-k0 // stride) * stride, k1, stride)
         obs = result.observation[ks]
-        chunks += scene.frame_chunks(
-            result.t[ks],
-            obs[:, _ROW["joint_angle_rad"], :],
-            obs[:, _ROW["pressure_bar"], :],
+        scene.log_frames(
+            rec, result.t[ks], obs[:, _ROW["joint_angle_rad"], :], obs[:, _ROW["pressure_bar"], :]
         )
-    rr.send_chunks(chunks, recording=rec)
 
 
 def log_run(
@@ -445,28 +495,115 @@ def log_run(
         log_chunk(result, rec, k0, k0 + step, scene=logger)
 
 
-def save_run(result: RunResult, path: str | Path, *, model: Any = None, scene: bool = True) -> Path:
-    """Write the run with its blueprint to an .rrd file, headless.
+#: The info documents known when the run starts.
+_BEFORE_METRICS = ("scenario", "params")
 
-    The data goes to a temporary file next to ``path`` that replaces ``path`` only once complete,
-    so an existing recording is never left half-written.
+
+class RunRecorder:
+    """Records a run into an .rrd file, started with the run and finished when it ends.
+
+    ``run(..., on_chunk=recorder.on_chunk)``, then ``recorder.finish(result)``; or
+    :func:`run_recorded`. The constructor opens the file with the blueprint and the first
+    :meth:`on_chunk` sends the static parts (with the scenario and parameter documents), so Rerun
+    encodes and writes them on its own threads while the run goes on. :meth:`finish` sends the
+    samples, the series first (most of the bytes: their encoding overlaps building the 3D
+    frames), then the metrics document.
+
+    The samples are not sent while the run goes on: measured on 2 cores, building their chunks
+    between simulation steps costs about a quarter more (cold caches) than building them after
+    the run, more than the encoding it would move off the end.
+
+    The data goes to a temporary file next to ``path`` that replaces ``path`` only in
+    :meth:`finish`, so an existing recording is never left half-written: :meth:`abort`, or an
+    exception out of a ``with`` block, removes the temporary file and leaves ``path`` as it was.
+    ``model`` and ``scene`` as for :func:`log_static`.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    rec = rr.RecordingStream(APP_ID)
-    try:
-        rec.save(tmp, default_blueprint=blueprint(result.driven))
-        rec.send_recording_name(result.scenario.name)
-        log_run(result, rec, model=model, scene=scene)
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+
+    def __init__(
+        self, path: str | Path, driven: list[str], *, model: Any = None, scene: bool = True
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        self._model, self._with_scene = model, scene
+        self._started = False
+        self._scene: SceneLogger | None = None
+        self._rec = rr.RecordingStream(APP_ID)
+        try:
+            self._rec.save(self._tmp, default_blueprint=blueprint(driven))
+        except BaseException:
+            self.abort()
+            raise
+
+    def __enter__(self) -> RunRecorder:
+        return self
+
+    def __exit__(self, exc_type: type | None, exc: BaseException | None, tb: Any) -> None:
+        if exc_type is not None:
+            self.abort()
+
+    def on_chunk(self, result: RunResult, k0: int, k1: int) -> None:
+        """A run's ``on_chunk``: the first call sends the static parts (the scenario, the series'
+        names, the 3D geometry: all known once the run has started)."""
+        if not self._started:
+            self._rec.send_recording_name(result.scenario.name)
+            self._scene = log_static(
+                result, self._rec, model=self._model, scene=self._with_scene, info=_BEFORE_METRICS
+            )
+            self._started = True
+
+    def finish(self, result: RunResult) -> Path:
+        """Send the samples and the info documents, close the file and move it to ``path``."""
+        n = len(result.t)
+        self.on_chunk(result, 0, n)
+        log_chunk(result, self._rec, 0, n, scene=self._scene)
+        log_info(result, self._rec, ["metrics"])
+        self._rec.flush()
+        self._rec.disconnect()
+        os.replace(self._tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Stop recording and remove the temporary file; ``path`` is left as it was."""
+        self._rec.disconnect()
+        self._tmp.unlink(missing_ok=True)
+
+
+def run_recorded(
+    scn: Scenario,
+    where: Path | None,
+    path: str | Path,
+    *,
+    on_chunk: Callable[[RunResult, int, int], None] | None = None,
+    chunk_s: float = RECORD_CHUNK_S,
+    model: Any = None,
+    scene: bool = True,
+    **run_kwargs: Any,
+) -> RunResult:
+    """:func:`upes_twin.simulation.run` recorded into the .rrd ``path`` by a :class:`RunRecorder`
+    (what ``upes-twin run --save`` does). ``on_chunk`` (e.g. a live stream) is called too, every
+    ``chunk_s`` simulated seconds; ``run_kwargs`` go to ``run``. On any error ``path`` is left as
+    it was.
+    """
+    from upes_twin.simulation import run
+
+    with RunRecorder(path, [j.name for j in scn.joint], model=model, scene=scene) as recorder:
+
+        def callback(result: RunResult, k0: int, k1: int) -> None:
+            if on_chunk is not None:
+                on_chunk(result, k0, k1)
+            recorder.on_chunk(result, k0, k1)
+
+        result = run(scn, where, on_chunk=callback, chunk_s=chunk_s, **run_kwargs)
+        recorder.finish(result)
+    return result
+
+
+def save_run(result: RunResult, path: str | Path, *, model: Any = None, scene: bool = True) -> Path:
+    """Write a finished run with its blueprint to an .rrd file, headless (as :class:`RunRecorder`
+    does, so never leaving ``path`` half-written)."""
+    with RunRecorder(path, result.driven, model=model, scene=scene) as recorder:
+        return recorder.finish(result)
 
 
 # -- files -------------------------------------------------------------------------------------
@@ -595,7 +732,9 @@ def replay(path: str | Path, web: bool = False) -> int:
 
 
 __all__ = [
+    "RunRecorder",
     "blueprint",
+    "info_columns",
     "log_chunk",
     "log_info",
     "log_run",
@@ -603,6 +742,7 @@ __all__ = [
     "plot_path",
     "read_series",
     "replay",
+    "run_recorded",
     "save_run",
     "verify_rrd",
 ]

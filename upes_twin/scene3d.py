@@ -1,8 +1,9 @@
 """The exoskeleton in 3D for Rerun: bodies replayed from a run's joint angles, PMAs, cables.
 
 :class:`SceneLogger` takes an ``MjModel`` and the qpos address of each driven joint (JOINTS order)
-and sends, column-wise only (``Chunk.from_columns`` batched into one ``send_chunks``, the same
-columnar path as ``send_columns`` with one call per batch instead of one per entity):
+and sends, column-wise only (the columns of all entities in one Arrow record batch that Rerun
+splits into one chunk per entity, :func:`make_chunks`: the columnar path of ``send_columns`` with
+one conversion for all entities instead of one per entity):
 
 - once, static: every visible geom (groups 0-2, as MuJoCo's viewer shows by default) as a Rerun
   primitive (``Boxes3D``, ``Capsules3D``, ``Cylinders3D``, ``Ellipsoids3D``, ``Mesh3D``) in its
@@ -10,10 +11,11 @@ columnar path as ``send_columns`` with one call per batch instead of one per ent
   relative to it;
 - per frame: one ``Transform3D`` column per moving rigid group (a body with a joint; bodies
   welded to it, like the wearer's segment on the exo link, are its static children),
-  replayed with ``mj_kinematics`` (4 DOF, a few microseconds a frame), the colour of each PMA
-  from its pressure [bar], and each cable as a ``LineStrips3D`` column (``d.wrap_xpos`` between
+  replayed with ``mj_kinematics`` and ``mj_tendon`` (4 DOF, about 4 us a frame with the copies
+  out; everything after that vectorised over all frames), the colour of each PMA from its
+  pressure [bar], and each cable as a ``LineStrips3D`` column (``d.wrap_xpos`` between
   ``ten_wrapadr`` and ``ten_wrapnum``, the arc on a wrapped pulley drawn as the cable lies on
-  it, not as MuJoCo's straight chord).
+  it, not as MuJoCo's straight chord; all cables' arcs computed together).
 
 Entity paths mirror the device. A moving body goes under the driven joint that moves it (the
 nearest driven hinge up its chain), its side prefix dropped: ``/world/left/shoulder/upper_arm``,
@@ -33,11 +35,12 @@ ten lines here.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 from rerun.chunk import Chunk
 
@@ -111,6 +114,102 @@ def _side_of(name: str) -> str | None:
     return next((s for s in SIDES if name.startswith(s + "_")), None)
 
 
+# -- columns of many entities, one chunk conversion ------------------------------------------
+#: One component column of one entity: (entity path, component descriptor, its rows as an Arrow
+#: list array, one list per row).
+EntityColumn = tuple[str, rr.ComponentDescriptor, pa.Array]
+
+
+def archetype_columns(path: str, archetype: rr.AsComponents) -> list[EntityColumn]:
+    """``archetype`` as one row per component: what ``rec.log(path, archetype)`` sends."""
+    out = []
+    for batch in archetype.as_component_batches():
+        values = batch.as_arrow_array()
+        offsets = pa.array([0, len(values)], type=pa.int32())
+        out.append((path, batch.component_descriptor(), pa.ListArray.from_arrays(offsets, values)))
+    return out
+
+
+def split_columns(
+    paths: Sequence[str], columns: Iterable[rr.ComponentColumn], rows: int = 1
+) -> list[EntityColumn]:
+    """Columns of ``len(paths) * rows`` rows (one ``Archetype.columns`` call for many entities) as
+    ``rows`` consecutive rows of each path in turn."""
+    out = []
+    for col in columns:
+        array = col.as_arrow_array()
+        out += [(p, col.descriptor, array.slice(i * rows, rows)) for i, p in enumerate(paths)]
+    return out
+
+
+def make_chunks(columns: Sequence[EntityColumn], time: rr.TimeColumn) -> list[Chunk]:
+    """One chunk per entity of ``columns`` on ``time``; every column has as many rows as ``time``.
+
+    The columns go into one Arrow record batch that Rerun splits by entity: the columnar path of
+    ``send_columns``, with one conversion for all entities instead of one per entity (a fifth of
+    the cost for the plots' 56 series).
+    """
+    name = time.timeline_name()
+    index = {"rerun:kind": "index", "rerun:index_name": name}
+    fields = [pa.field(name, pa.duration("ns"), metadata=index)]
+    arrays = [time.as_arrow_array()]
+    for path, desc, array in columns:
+        meta = {"rerun:kind": "data", "rerun:entity_path": path, "rerun:component": desc.component}
+        if desc.archetype:
+            meta["rerun:archetype"] = desc.archetype
+        if desc.component_type:
+            meta["rerun:component_type"] = desc.component_type
+        fields.append(pa.field(f"{path}:{desc.component}", array.type, metadata=meta))
+        arrays.append(array)
+    batch = pa.RecordBatch.from_arrays(arrays, schema=pa.schema(fields))
+    return Chunk.from_record_batch(batch, index=name)
+
+
+def log_static_columns(rec: rr.RecordingStream, columns: Sequence[EntityColumn]) -> None:
+    """Log one-row ``columns`` as static data, one ``rec.log`` per entity.
+
+    For static data this is cheaper than :func:`make_chunks`: the recording stream's batcher
+    thread builds the chunks.
+    """
+    by_path: dict[str, list[rr.DescribedComponentBatch]] = {}
+    for path, desc, array in columns:
+        values = _Values(array.flatten())
+        by_path.setdefault(path, []).append(rr.DescribedComponentBatch(values, desc))
+    for path, batches in by_path.items():
+        rec.log(path, batches, static=True)
+
+
+@dataclass(frozen=True)
+class _Values:
+    """An Arrow array as a component batch (what :class:`rr.DescribedComponentBatch` wraps)."""
+
+    array: pa.Array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.array
+
+
+#: The strips column of ``LineStrips3D``: its descriptor and Arrow type, built from Rerun's own.
+_STRIPS = next(iter(rr.LineStrips3D.columns(strips=[np.zeros((2, 3))])))
+_STRIPS_TYPE = _STRIPS.as_arrow_array().type
+
+
+def strip_rows(strips: np.ndarray) -> pa.Array:
+    """Line strips (rows, per_row, points, 3) [m] as ``LineStrips3D:strips`` rows, built directly
+    in Arrow (Rerun's converter loops over the strips in Python)."""
+    rows, per_row, points, _ = strips.shape
+    strip_t = _STRIPS_TYPE.value_type
+    xyz = pa.array(np.ascontiguousarray(strips, dtype=np.float32).reshape(-1))
+    point = pa.FixedSizeListArray.from_arrays(xyz, type=strip_t.value_type)
+    lines = pa.ListArray.from_arrays(
+        pa.array(np.arange(0, rows * per_row * points + 1, points, dtype=np.int32)),
+        point,
+        type=strip_t,
+    )
+    offsets = pa.array(np.arange(0, rows * per_row + 1, per_row, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, lines, type=_STRIPS_TYPE)
+
+
 @dataclass
 class _Geom:
     gid: int
@@ -156,22 +255,11 @@ class SceneLogger:
         for b in range(m.nbody):  # parents come first in MuJoCo's body order
             self._body_path.append(self._make_body_path(b))
         weld = m.body_weldid
-        #: Bodies whose pose changes (not welded to the world); poses recorded per frame.
-        self._tracked = [b for b in range(1, m.nbody) if weld[b] != 0]
         #: Roots of the moving rigid groups: the bodies given a Transform3D column. A body welded
         #: to one of them is a child entity with a static pose relative to it.
-        self.moving_bodies = [b for b in self._tracked if weld[b] == b]
+        self.moving_bodies = [b for b in range(1, m.nbody) if weld[b] == b]
         self.geoms = self._collect_geoms(pma_geom_ids)
         self.cables = self._collect_cables(tendon_ids)
-        self._wrap_geoms = sorted(
-            {
-                int(g)
-                for g in m.wrap_objid[
-                    (m.wrap_type == mujoco.mjtWrap.mjWRAP_CYLINDER)
-                    | (m.wrap_type == mujoco.mjtWrap.mjWRAP_SPHERE)
-                ]
-            }
-        )
 
     # -- entity paths ---------------------------------------------------------------------------
     def joint_path(self, j: int) -> str:
@@ -324,49 +412,52 @@ class SceneLogger:
         return out
 
     # -- logging --------------------------------------------------------------------------------
-    def log_static(self, rec: rr.RecordingStream) -> None:
-        """Geometry, the fixed bodies' poses and the cables' look, all static."""
+    def static_columns(self) -> list[EntityColumn]:
+        """Geometry, the fixed bodies' poses and the cables' look: the static rows."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         mujoco.mj_kinematics(m, d)
-        rec.log(self.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        paths, pos, quat = [], [], []
         for b in range(1, m.nbody):
             w = int(m.body_weldid[b])
             if w == b:
                 continue  # a moving root: its pose is a column
-            pos, quat = d.xpos[b], d.xquat[b]
+            p, q = d.xpos[b], d.xquat[b]
             if w != 0:  # pose relative to the moving root it is welded to
                 inv = d.xquat[w] * np.array([1.0, -1.0, -1.0, -1.0])
-                pos = _rotate(inv[None], pos - d.xpos[w])[0]
-                quat = quat_mul(inv, quat)
-            rec.log(
-                self._body_path[b],
-                rr.Transform3D(translation=pos, quaternion=wxyz_to_xyzw(quat)),
-                static=True,
-            )
+                p = _rotate(inv[None], p - d.xpos[w])[0]
+                q = quat_mul(inv, q)
+            paths.append(self._body_path[b])
+            pos.append(p)
+            quat.append(q)
         for geom in self.geoms:
             g = geom.gid
             if geom.local:
-                pos, quat = m.geom_pos[g], m.geom_quat[g]
-            else:
-                pos, quat = d.geom_xpos[g], self._geom_world_quat(d.xquat[m.geom_bodyid[g]], g)
-            if geom.local or not geom.moving:
-                rec.log(
-                    geom.path,
-                    rr.Transform3D(translation=pos, quaternion=wxyz_to_xyzw(quat)),
-                    static=True,
-                )
-            rec.log(geom.path, geom.archetype.from_fields(**geom.fields), static=True)
-        for t, path, _ in self.cables:
-            rgba = (np.asarray(m.tendon_rgba[t]) * 255).round().astype(np.uint8)
-            rec.log(
-                path,
-                rr.LineStrips3D.from_fields(radii=[float(m.tendon_width[t])], colors=[rgba]),
-                static=True,
+                paths.append(geom.path)
+                pos.append(m.geom_pos[g])
+                quat.append(m.geom_quat[g])
+            elif not geom.moving:
+                paths.append(geom.path)
+                pos.append(d.geom_xpos[g])
+                quat.append(quat_mul(d.xquat[m.geom_bodyid[g]], m.geom_quat[g]))
+        cols = archetype_columns(self.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+        if paths:
+            poses = rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(np.array(quat)))
+            cols += split_columns(paths, poses)
+        for geom in self.geoms:
+            cols += archetype_columns(geom.path, geom.archetype.from_fields(**geom.fields))
+        if self.cables:
+            tids = [t for t, _, _ in self.cables]
+            look = rr.LineStrips3D.columns(
+                radii=m.tendon_width[tids].astype(float),
+                colors=(np.asarray(m.tendon_rgba[tids]) * 255).round().astype(np.uint8),
             )
+            cols += split_columns([path for _, path, _ in self.cables], look)
+        return cols
 
-    def _geom_world_quat(self, body_xquat: np.ndarray, g: int) -> np.ndarray:
-        return quat_mul(body_xquat, self.model.geom_quat[g])
+    def log_static(self, rec: rr.RecordingStream) -> None:
+        """Log :meth:`static_columns`, all static."""
+        log_static_columns(rec, self.static_columns())
 
     def log_frames(
         self,
@@ -375,109 +466,137 @@ class SceneLogger:
         angles: np.ndarray,
         pressure_bar: np.ndarray | None = None,
     ) -> None:
-        """Replay frames: times [s] (n,), joint angles [rad] (n, 4), PMA pressures [bar] (n, 4)."""
-        rr.send_chunks(self.frame_chunks(t, angles, pressure_bar), recording=rec)
+        """Replay frames: times [s] (n,), joint angles [rad] (n, 4), PMA pressures [bar] (n, 4).
+
+        Each group of :meth:`frame_chunks` is sent as soon as it is built, so Rerun encodes it
+        while the next is built.
+        """
+        for chunks in self.frame_chunks(t, angles, pressure_bar):
+            rr.send_chunks(chunks, recording=rec)
 
     def frame_chunks(
         self, t: np.ndarray, angles: np.ndarray, pressure_bar: np.ndarray | None = None
-    ) -> list[Chunk]:
-        """The chunks :meth:`log_frames` sends, for batching with other data in one send."""
+    ) -> Iterator[list[Chunk]]:
+        """The chunks :meth:`log_frames` sends, in groups as they are built: the poses and PMA
+        colours, then each block of CABLE_ROWS_PER_CHUNK frames of the cables."""
         t = np.asarray(t, dtype=float)
         n = t.size
         if n == 0:
-            return []
+            return
+        frames = self._replay(np.asarray(angles, dtype=float).reshape(n, len(JOINTS)))
+        pressure = (
+            np.zeros((n, len(JOINTS)))
+            if pressure_bar is None
+            else np.asarray(pressure_bar, dtype=float).reshape(n, -1)
+        )
+        cols = self._pose_columns(frames, n) + self._pma_columns(pressure, n)
+        yield make_chunks(cols, rr.TimeColumn(TIMELINE, duration=t))
+        yield from self._cable_chunks(t, frames)
+
+    def _replay(self, angles: np.ndarray) -> _Frames:
+        """MuJoCo's kinematics and tendon paths for each row of joint angles [rad] (n, 4).
+
+        The only Python per frame: the angles in, ``mj_kinematics`` and ``mj_tendon``, whole-array
+        copies out (about 4 us a frame). ``mj_comPos`` is left out: the tendon path needs only
+        positions (the tendon Jacobian it feeds is not used here).
+        """
         m, d = self.model, self.data
-        angles = np.asarray(angles, dtype=float).reshape(n, len(JOINTS))
-        bodies = np.asarray(self._tracked, dtype=int)
-        wg = np.asarray(self._wrap_geoms, dtype=int)
-        npts = 2 * m.nwrap
-        xpos = np.empty((n, bodies.size, 3))
-        xquat = np.empty((n, bodies.size, 4))
-        gpos = np.empty((n, wg.size, 3))
-        gaxis = np.empty((n, wg.size, 3))
-        wrap_pts = np.empty((n, npts, 3))
-        wrap_obj = np.empty((n, npts), dtype=int)
-        wrap_adr = np.empty((n, m.ntendon), dtype=int)
-        wrap_num = np.empty((n, m.ntendon), dtype=int)
         mujoco.mj_resetData(m, d)
-        qpos, adr = d.qpos, self.qpos_adr
-        wxp = d.wrap_xpos.reshape(-1, 3)
-        wob = d.wrap_obj.reshape(-1)
-        for k in range(n):
-            qpos[adr] = angles[k]
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_tendon(m, d)
-            xpos[k] = d.xpos[bodies]
-            xquat[k] = d.xquat[bodies]
-            gpos[k] = d.geom_xpos[wg]
-            gaxis[k] = d.geom_xmat[wg][:, [2, 5, 8]]
-            wrap_pts[k] = wxp[:npts]
-            wrap_obj[k] = wob[:npts]
-            wrap_adr[k] = d.ten_wrapadr
-            wrap_num[k] = d.ten_wrapnum
-        index = [rr.TimeColumn(TIMELINE, duration=t)]
-        where = {int(b): i for i, b in enumerate(bodies)}
-        out = []
-        for b in self.moving_bodies:
-            i = where[b]
-            out.append(
-                Chunk.from_columns(
-                    self._body_path[b],
-                    index,
-                    rr.Transform3D.columns(
-                        translation=xpos[:, i], quaternion=wxyz_to_xyzw(xquat[:, i])
-                    ),
-                )
-            )
+        live = [getattr(d, name) for name in _Frames.FIELDS]
+        out = [np.empty((len(angles), *a.shape), a.dtype) for a in live]
+        pairs = list(zip(out, live, strict=True))
+        qpos, adr = d.qpos, _as_slice(self.qpos_adr)
+        kinematics, tendon = mujoco.mj_kinematics, mujoco.mj_tendon
+        for k, row in enumerate(angles):
+            qpos[adr] = row
+            kinematics(m, d)
+            tendon(m, d)
+            for dst, src in pairs:
+                dst[k] = src
+        return _Frames(*out)
+
+    def _pose_columns(self, f: _Frames, n: int) -> list[EntityColumn]:
+        """Transform3D columns of the moving bodies and of the geoms posed in the world."""
+        m = self.model
+        geoms = [g for g in self.geoms if not g.local and g.moving]
+        paths = [self._body_path[b] for b in self.moving_bodies] + [g.path for g in geoms]
+        if not paths:
+            return []
+        gid = [g.gid for g in geoms]
+        bq, bp = f.xquat[:, m.geom_bodyid[gid]], f.xpos[:, m.geom_bodyid[gid]]
+        bodies = self.moving_bodies
+        pos = np.concatenate([f.xpos[:, bodies], bp + _rotate(bq, m.geom_pos[gid])], axis=1)
+        quat = np.concatenate([f.xquat[:, bodies], quat_mul(bq, m.geom_quat[gid])], axis=1)
+        poses = rr.Transform3D.columns(  # entity after entity: (entities * n, ...)
+            translation=pos.transpose(1, 0, 2).reshape(-1, 3),
+            quaternion=wxyz_to_xyzw(quat.transpose(1, 0, 2).reshape(-1, 4)),
+        )
+        return split_columns(paths, poses, n)
+
+    def _pma_columns(self, pressure_bar: np.ndarray, n: int) -> list[EntityColumn]:
+        """Colour columns of the PMAs from their pressures [bar] (n, 4), one ``columns`` call per
+        archetype."""
+        by_type: dict[type, list[_Geom]] = {}
         for geom in self.geoms:
-            g = geom.gid
-            if not geom.local and geom.moving:
-                bq = xquat[:, where[int(m.geom_bodyid[g])]]
-                bp = xpos[:, where[int(m.geom_bodyid[g])]]
-                q = quat_mul(bq, m.geom_quat[g])
-                p = bp + _rotate(bq, m.geom_pos[g])
-                out.append(
-                    Chunk.from_columns(
-                        geom.path,
-                        index,
-                        rr.Transform3D.columns(translation=p, quaternion=wxyz_to_xyzw(q)),
-                    )
-                )
             if geom.pma_joint is not None:
-                pj = (
-                    np.zeros(n)
-                    if pressure_bar is None
-                    else np.asarray(pressure_bar, dtype=float).reshape(n, -1)[:, geom.pma_joint]
-                )
-                colors = {_color_field(geom.archetype): pressure_colors(pj)}
-                out.append(Chunk.from_columns(geom.path, index, geom.archetype.columns(**colors)))
-        geom_slot = {int(g): i for i, g in enumerate(wg)}
-        for tid, path, _ in self.cables:
-            strips, per_row = _cable_strips(
-                m,
-                tid,
-                wrap_pts,
-                wrap_obj,
-                wrap_adr[:, tid],
-                wrap_num[:, tid],
-                gpos,
-                gaxis,
-                geom_slot,
-            )
-            for k0 in range(0, n, CABLE_ROWS_PER_CHUNK):
-                k1 = min(n, k0 + CABLE_ROWS_PER_CHUNK)
-                cols = rr.LineStrips3D.columns(strips=strips[k0 * per_row : k1 * per_row])
-                if per_row > 1:
-                    cols = cols.partition(np.full(k1 - k0, per_row))
-                block = [rr.TimeColumn(TIMELINE, duration=t[k0:k1])]
-                out.append(Chunk.from_columns(path, block, cols))
+                by_type.setdefault(geom.archetype, []).append(geom)
+        out = []
+        for archetype, geoms in by_type.items():
+            rgba = pressure_colors(pressure_bar[:, [g.pma_joint for g in geoms]].T.reshape(-1))
+            columns = archetype.columns(**{_color_field(archetype): rgba})
+            out += split_columns([g.path for g in geoms], columns, n)
         return out
+
+    def _cable_chunks(self, t: np.ndarray, f: _Frames) -> Iterator[list[Chunk]]:
+        """The cables' line strips, block after block of CABLE_ROWS_PER_CHUNK frames (all cables
+        of a block in one conversion)."""
+        if not self.cables:
+            return
+        strips = _cable_strips(self.model, f, [tid for tid, _, _ in self.cables])
+        for k0 in range(0, t.size, CABLE_ROWS_PER_CHUNK):
+            k1 = min(t.size, k0 + CABLE_ROWS_PER_CHUNK)
+            cols = [
+                (path, _STRIPS.descriptor, strip_rows(s[k0:k1]))
+                for (_, path, _), s in zip(self.cables, strips, strict=True)
+            ]
+            yield make_chunks(cols, rr.TimeColumn(TIMELINE, duration=t[k0:k1]))
+
+
+@dataclass
+class _Frames:
+    """Per-frame copies (n, ...) of the MjData fields the scene is drawn from."""
+
+    FIELDS = (
+        "xpos",
+        "xquat",
+        "geom_xpos",
+        "geom_xmat",
+        "wrap_xpos",
+        "wrap_obj",
+        "ten_wrapadr",
+        "ten_wrapnum",
+    )
+
+    xpos: np.ndarray
+    xquat: np.ndarray
+    geom_xpos: np.ndarray
+    geom_xmat: np.ndarray
+    wrap_xpos: np.ndarray  # (n, nwrap, 6): two points per wrap object
+    wrap_obj: np.ndarray  # (n, nwrap, 2)
+    wrap_adr: np.ndarray  # ten_wrapadr (n, ntendon)
+    wrap_num: np.ndarray  # ten_wrapnum (n, ntendon)
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a run of consecutive integers (cheaper to assign)."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vector ``v`` (3,) by w-first unit quaternions ``q`` (n, 4)."""
-    w, u = q[:, :1], q[:, 1:]
+    """Rotate vectors ``v`` (..., 3) by w-first unit quaternions ``q`` (..., 4), broadcast."""
+    w, u = q[..., :1], q[..., 1:]
     t = 2.0 * np.cross(u, v)
     return v + w * t + np.cross(u, t)
 
@@ -504,12 +623,20 @@ def _arc_cylinder(p0, p1, p2, c, a):
     th = delta[:, None] * u
     rad = big1[:, None] + (big2 - big1)[:, None] * u
     h = h1[:, None] + (h2 - h1)[:, None] * u
-    return (
-        c[:, None]
-        + h[..., None] * a[:, None]
-        + rad[..., None]
-        * (np.cos(th)[..., None] * e1[:, None] + np.sin(th)[..., None] * e2[:, None])
-    )
+    cos, sin = np.cos(th), np.sin(th)
+    # Coordinate-major: each coordinate on contiguous (nf, ARC_POINTS) arrays, in place, then one
+    # transposed view (a third of the cost of broadcasting to (nf, ARC_POINTS, 3); the same
+    # operations in the same order, so the same numbers).
+    out = np.empty((3, *th.shape))
+    part = np.empty_like(th)
+    for x in range(3):
+        np.multiply(h, a[:, x, None], out=out[x])
+        out[x] += c[:, x, None]
+        np.multiply(cos, e1[:, x, None], out=part)
+        part += sin * e2[:, x, None]
+        part *= rad
+        out[x] += part
+    return out.transpose(1, 2, 0)
 
 
 def _arc_sphere(p1, p2, c):
@@ -530,59 +657,95 @@ def _arc_sphere(p1, p2, c):
     return c[:, None] + rad[..., None] * dirs
 
 
-def _cable_strips(m, tid, wrap_pts, wrap_obj, adr, num, gpos, gaxis, geom_slot):
-    """The cable of one tendon over all frames as (n * per_row, K, 3) strips and ``per_row``.
+def _cable_strips(m: mujoco.MjModel, f: _Frames, tendons: Sequence[int]) -> list[np.ndarray]:
+    """Each tendon's cable over all frames of ``f`` as strips (n, per_row, K, 3) [m].
 
-    Frames are grouped by the tendon path's object sequence (usually one or two groups: wrapped
-    and not); each group is built vectorised. Strips are padded to a common length by repeating
-    their last point (zero-length segments draw nothing), and to a common count per frame by
-    repeating the last branch (a pulley divides the path into branches).
+    The rows (tendon, frame) are grouped by the structure of the tendon path (sites, pulleys and
+    the types of the geoms it wraps, so usually one or two groups for all cables: wrapped and
+    not) and each group is built vectorised over all its rows. A tendon's strips are padded to a
+    common length by repeating their last point (zero-length segments draw nothing), and to a
+    common count per frame by repeating the last branch (a pulley divides the path into
+    branches).
     """
-    n = wrap_pts.shape[0]
-    width = int(num.max())
-    idx = adr[:, None] + np.arange(width)[None, :]
-    valid = np.arange(width)[None, :] < num[:, None]
-    idx = np.where(valid, idx, 0)
-    obj = np.where(valid, np.take_along_axis(wrap_obj, idx, axis=1), -3)
-    pts = np.take_along_axis(wrap_pts, idx[..., None], axis=1)
-    sigs, inverse = np.unique(obj, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    groups = []
-    for gi, sig in enumerate(sigs):
-        frames = np.flatnonzero(inverse == gi)
-        P = pts[frames]
-        branches, current = [], []
-        count = int(np.count_nonzero(sig != -3))
-        i = 0
-        while i < count:
-            o = int(sig[i])
-            if o == -2:  # pulley: ends a branch
-                if current:
-                    branches.append(np.concatenate(current, axis=1))
-                current = []
-                i += 1
-                continue
-            if o >= 0 and i + 1 < count and int(sig[i + 1]) == o and o in geom_slot:
-                slot = geom_slot[o]
-                c, a = gpos[frames, slot], gaxis[frames, slot]
-                if m.geom_type[o] == _G.mjGEOM_CYLINDER:
-                    p0 = P[:, i - 1] if i > 0 and sig[i - 1] != -2 else None
-                    current.append(_arc_cylinder(p0, P[:, i], P[:, i + 1], c, a))
-                else:
-                    current.append(_arc_sphere(P[:, i], P[:, i + 1], c))
-                i += 2
-                continue
-            current.append(P[:, i : i + 1])
+    n, count = f.xpos.shape[0], len(tendons)
+    frame = np.tile(np.arange(n), count)  # rows tendon-major: row = tendon index * n + frame
+    adr = f.wrap_adr[:, tendons].T.reshape(-1)
+    num = f.wrap_num[:, tendons].T.reshape(-1)
+    cols = np.arange(int(num.max()))
+    valid = cols[None, :] < num[:, None]
+    idx = np.where(valid, adr[:, None] + cols[None, :], 0)
+    obj = np.where(valid, f.wrap_obj.reshape(n, -1)[frame[:, None], idx], -3)
+    pts = f.wrap_xpos.reshape(n, -1, 3)[frame[:, None], idx]
+    # A wrapped geom gives two tangent points; by its type, rows with the same path structure
+    # build together whichever geoms they wrap.
+    kind = np.where(obj >= 0, -10 - m.geom_type[np.maximum(obj, 0)], obj)
+    gpos, gaxis = f.geom_xpos, f.geom_xmat[:, :, [2, 5, 8]]
+    groups = [
+        (rows, _branches(kind[rows[0]], pts[rows], obj[rows], frame[rows], gpos, gaxis))
+        for rows in _same_rows(kind)
+    ]
+    out = []
+    for c in range(count):
+        mine = [
+            (rows[sel] - c * n, sel, br) for rows, br in groups if (sel := rows // n == c).any()
+        ]
+        per_row = max(len(br) for _, _, br in mine)
+        length = max(b.shape[1] for _, _, br in mine for b in br)
+        strips = np.empty((n, per_row, length, 3))
+        for frames, sel, branches in mine:
+            for r in range(per_row):
+                b = branches[min(r, len(branches) - 1)][sel]
+                strips[frames, r, : b.shape[1]] = b
+                strips[frames, r, b.shape[1] :] = b[:, -1:]
+        out.append(strips)
+    return out
+
+
+def _same_rows(kind: np.ndarray) -> list[np.ndarray]:
+    """Indices of the rows of each distinct row of ``kind``, found from runs of equal rows (cheap
+    when consecutive rows repeat, as frames do)."""
+    starts = np.flatnonzero(np.r_[True, np.any(kind[1:] != kind[:-1], axis=1)])
+    ends = np.r_[starts[1:], len(kind)]
+    runs: dict[bytes, list[np.ndarray]] = {}
+    for s, e in zip(starts, ends, strict=True):
+        runs.setdefault(kind[s].tobytes(), []).append(np.arange(s, e))
+    return [np.concatenate(r) for r in runs.values()]
+
+
+def _branches(
+    kind: np.ndarray,
+    P: np.ndarray,
+    obj: np.ndarray,
+    frame: np.ndarray,
+    gpos: np.ndarray,
+    gaxis: np.ndarray,
+) -> list[np.ndarray]:
+    """The branches (rows, K, 3) [m] of rows sharing the path structure ``kind`` (W,): their wrap
+    points ``P`` (rows, W, 3) [m], objects ``obj`` (rows, W) and frames (rows,); every frame's
+    geom centres [m] and z axes ``gpos``, ``gaxis`` (n, ngeom, 3)."""
+    branches, current = [], []
+    count = int(np.count_nonzero(kind != -3))
+    i = 0
+    while i < count:
+        k = int(kind[i])
+        if k == -2:  # pulley: ends a branch
+            if current:
+                branches.append(np.concatenate(current, axis=1))
+            current = []
             i += 1
-        if current:
-            branches.append(np.concatenate(current, axis=1))
-        groups.append((frames, branches))
-    per_row = max(len(b) for _, b in groups)
-    length = max(br.shape[1] for _, b in groups for br in b)
-    out = np.empty((n, per_row, length, 3))
-    for frames, branches in groups:
-        for r in range(per_row):
-            br = branches[min(r, len(branches) - 1)]
-            out[frames, r, : br.shape[1]] = br
-            out[frames, r, br.shape[1] :] = br[:, -1:]
-    return out.reshape(n * per_row, length, 3) if per_row > 1 else out[:, 0], per_row
+            continue
+        if k <= -10:  # the two tangent points on a wrapped geom
+            g = obj[:, i]
+            c, a = gpos[frame, g], gaxis[frame, g]
+            if -10 - k == _G.mjGEOM_CYLINDER:
+                p0 = P[:, i - 1] if i > 0 and kind[i - 1] != -2 else None
+                current.append(_arc_cylinder(p0, P[:, i], P[:, i + 1], c, a))
+            else:
+                current.append(_arc_sphere(P[:, i], P[:, i + 1], c))
+            i += 2
+            continue
+        current.append(P[:, i : i + 1])
+        i += 1
+    if current:
+        branches.append(np.concatenate(current, axis=1))
+    return branches
