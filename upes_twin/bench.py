@@ -7,7 +7,8 @@ Compared on the same compiled model and the same simulated time (the bilateral s
   closed loop driven from Python can cost);
 - ``bare_nstep``: MuJoCo alone, all steps in one ``mj_step(m, d, nstep=N)`` call;
 - ``twin``: the full closed-loop run (pneumatics, sensors, controllers, metrics);
-- ``twin_rrd``: the same run and its .rrd recording;
+- ``twin_rrd``: the same run recorded into an .rrd file as ``upes-twin run --save`` does it
+  (:func:`upes_twin.recording.run_recorded`);
 - batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
   processes, pool start-up included.
 
@@ -70,10 +71,10 @@ def bench(
     results["bare_nstep_s"] = _best(bare_nstep, repeats)
     results["twin_s"] = _best(lambda: run(scn, path), repeats)
     with tempfile.TemporaryDirectory() as tmp:
-        from upes_twin.recording import save_run
+        from upes_twin.recording import run_recorded
 
-        rrd = Path(tmp) / "bench.rrd"
-        results["twin_rrd_s"] = _best(lambda: save_run(run(scn, path), rrd), repeats)
+        rrd = Path(tmp) / "bench.rrd"  # rewritten by each repeat, as a repeated --save would be
+        results["twin_rrd_s"] = _best(lambda: run_recorded(scn, path, rrd), repeats)
     results["twin_over_bare_loop"] = results["twin_s"] / results["bare_loop_s"]
     results["twin_over_bare_nstep"] = results["twin_s"] / results["bare_nstep_s"]
     results["rrd_over_twin"] = results["twin_rrd_s"] / results["twin_s"]

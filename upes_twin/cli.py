@@ -100,24 +100,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_writable(args.json, args.save)
     print(f"{scn.name}: {scn.description}", flush=True)
     live = _live_stream(args, [j.name for j in scn.joint])
-    res = run(
-        scn,
-        path,
-        params=params,
-        seed=args.seed,
-        controller=args.controller,
-        progress=_progress_printer(scn.duration_s) if args.progress else None,
-        on_chunk=live.send if live else None,
-        chunk_s=LIVE_CHUNK_S,
-    )
+    kwargs = {
+        "params": params,
+        "seed": args.seed,
+        "controller": args.controller,
+        "progress": _progress_printer(scn.duration_s) if args.progress else None,
+    }
+    if live:
+        kwargs.update(on_chunk=live.send, chunk_s=LIVE_CHUNK_S)
+    if args.save:
+        from upes_twin.recording import run_recorded
+
+        # Recorded as it runs; the file replaces --save only once complete.
+        res = run_recorded(scn, path, Path(args.save), **kwargs)
+    else:
+        res = run(scn, path, **kwargs)
     paper = scn.paper if scn.paper.get("table") in ("table4", "table6") else None
     print(metrics_table(res.metrics, paper))
     if live:
         live.finish(res, args)
     if args.save:
-        from upes_twin import recording
-
-        recording.save_run(res, Path(args.save))
         print(f"wrote {args.save}")
     _json_out(
         args.json,
