@@ -172,11 +172,19 @@ def log_static_columns(rec: rr.RecordingStream, columns: Sequence[EntityColumn])
     thread builds the chunks.
     """
     by_path: dict[str, list[rr.DescribedComponentBatch]] = {}
-    for path, desc, array in columns:
-        values = _Values(array.flatten())
+    for path, desc, rows in columns:
+        values = _Values(_row_values(rows))
         by_path.setdefault(path, []).append(rr.DescribedComponentBatch(values, desc))
     for path, batches in by_path.items():
         rec.log(path, batches, static=True)
+
+
+def _row_values(rows: pa.ListArray) -> pa.Array:
+    """The values of a one-row list array, sliced from its child (``flatten`` would import
+    ``pyarrow.compute``, about 20 ms the first time in a process)."""
+    offsets = rows.offsets
+    start = offsets[0].as_py()
+    return rows.values.slice(start, offsets[len(offsets) - 1].as_py() - start)
 
 
 @dataclass(frozen=True)
