@@ -118,7 +118,6 @@ def run(
             name, joint_kind(spec.name), spec.gains
         ).model_dump()
     driven = [JOINTS[j] for j, _ in ctrls]
-    # Python lists of floats: the controllers do float arithmetic, not numpy scalar arithmetic.
     events = _schedule(scn, n, dt)
     dof = twin.index.dof_adr
     applied = twin.data.qfrc_applied
@@ -140,50 +139,33 @@ def run(
         signals,
         {JOINTS[j]: tuple(c.SIGNALS) for j, c in ctrls},
     )
-    # Per sample only list appends; they go into the arrays once per chunk (or at the end).
-    chunk = max(1, round(chunk_s / dt)) if on_chunk is not None and chunk_s else n
-    samples, volts, sigs = [], [], [[] for _ in ctrls]
-    k0 = 0
-
-    def flush(k1: int) -> None:
-        nonlocal k0
-        if k1 <= k0:
-            return
-        obs[k0:k1] = samples
-        voltage[k0:k1] = volts
-        for rows, (j, _) in zip(sigs, ctrls, strict=True):
-            signals[JOINTS[j]][k0:k1] = rows
-            rows.clear()
-        samples.clear()
-        volts.clear()
-        if on_chunk is not None:
-            on_chunk(result, k0, k1)
-        k0 = k1
-
+    # Each sample goes straight into the result's arrays: no objects pile up over the run.
+    chunk = max(1, round(chunk_s / dt)) if on_chunk is not None and chunk_s else n + 1
     u = [0.0] * len(JOINTS)
-    # Per driven joint: its update and signals methods, where its signals go, its reference.
+    # Per driven joint: its update and signals methods, where its signals go, its reference as
+    # lists of floats (the controllers do float arithmetic, not numpy scalar arithmetic).
     loops = [
         (
             j,
             c.update,
             c.signals,
-            rows.append,
+            signals[JOINTS[j]],
             desired[:, j, 0].tolist(),
             desired[:, j, 1].tolist(),
             desired[:, j, 2].tolist(),
         )
-        for (j, c), rows in zip(ctrls, sigs, strict=True)
+        for j, c in ctrls
     ]
-    step, append_sample, append_volts = twin.step, samples.append, volts.append
+    step, sample = twin.step, twin.sample
     next_event = events[0][0] if events else n
     for k in range(n):
-        append_sample(twin.sample)
+        obs[k] = sample
         y = twin.measured
         tk = times[k]
-        for j, update, signals_of, keep, xd, vd, ad in loops:
+        for j, update, signals_of, kept, xd, vd, ad in loops:
             u[j] = update(tk, y[j], xd[k], vd[k], ad[k])
-            keep(signals_of())
-        append_volts(tuple(u))
+            kept[k] = signals_of()
+        voltage[k] = u
         if k == next_event:
             while events and events[0][0] == k:
                 _, j, dtau = events.pop(0)
@@ -194,8 +176,9 @@ def run(
         if progress is not None and k % every == 0:
             progress(tk)
         if (k + 1) % chunk == 0:
-            flush(k + 1)
-    flush(n)
+            on_chunk(result, k + 1 - chunk, k + 1)
+    if on_chunk is not None and n % chunk:
+        on_chunk(result, n - n % chunk, n)
     result.metrics = compute_metrics(result)
     return result
 

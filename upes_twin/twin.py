@@ -75,7 +75,9 @@ class Twin:
         self._noise_row = np.zeros(1, dtype=np.int64)  # the load cell's pre-drawn error row
         self._eps = np.zeros(N_JOINTS)  # contraction of the latest sample [-]
         self._tendon_length = np.zeros(N_JOINTS)  # cable length of the latest sample [m]
-        self._sample = np.zeros((len(OBSERVATION), N_JOINTS))
+        #: The latest sample, (len(OBSERVATION), 4), rows named by OBSERVATION, JOINTS order;
+        #: overwritten in place by every step (copy it to keep it).
+        self.sample = np.zeros((len(OBSERVATION), N_JOINTS))
         self.reset(seed)
 
     # -- run control -------------------------------------------------------------------------
@@ -162,7 +164,7 @@ class Twin:
             reg.p_pa,
             self._eps,
             self._tendon_length,
-            self._sample,
+            self.sample,
         )
 
     def _set_wearer(self, posture: np.ndarray) -> None:
@@ -204,37 +206,35 @@ class Twin:
         """Sample the sensors at the end of a control period (what the controller sees next)."""
         self._noise_row[0] = self.load_cell.next_row()
         after_physics(*self._after_args)
-        #: The latest sample as fresh lists, one per OBSERVATION row (cheap to keep per sample).
-        self.sample = self._sample.tolist()
         #: Load-cell forces [N] of the latest sample as a list (what the controllers read).
-        self.measured = self.sample[0]
+        self.measured = self.sample[0].tolist()
 
     @property
     def observation(self) -> np.ndarray:
-        """The latest sample, (len(OBSERVATION), 4): rows named by OBSERVATION, JOINTS order."""
-        return np.array(self.sample)
+        """A copy of the latest sample, (len(OBSERVATION), 4): rows named by OBSERVATION."""
+        return self.sample.copy()
 
     # -- named accessors ------------------------------------------------------------------------
     def joint_angle(self, joint: str) -> float:
         """True joint angle [rad] (0 at the rest stop, positive in flexion)."""
-        return float(self.observation[4, joint_index(joint)])
+        return float(self.sample[4, joint_index(joint)])
 
     def measured_joint_angle(self, joint: str) -> float:
         """Joint angle as the encoder reports it [rad]."""
-        return float(self.observation[5, joint_index(joint)])
+        return float(self.sample[5, joint_index(joint)])
 
     def cable_tension(self, joint: str) -> float:
         """True cable tension [N] (the PMA's pull), never negative."""
-        return float(self.observation[1, joint_index(joint)])
+        return float(self.sample[1, joint_index(joint)])
 
     def measured_force(self, joint: str) -> float:
         """Cable force as the load cell chain reports it (what controllers see) [N]."""
-        return float(self.observation[0, joint_index(joint)])
+        return float(self.sample[0, joint_index(joint)])
 
     def pressure(self, joint: str) -> float:
         """PMA chamber pressure [bar, gauge]."""
-        return float(self.observation[2, joint_index(joint)])
+        return float(self.sample[2, joint_index(joint)])
 
     def contraction(self, joint: str) -> float:
         """PMA contraction (L0 - L) / L0 [-]."""
-        return float(self.observation[3, joint_index(joint)])
+        return float(self.sample[3, joint_index(joint)])
