@@ -44,7 +44,7 @@ def _best(fn, repeats: int) -> float:
 
 
 def bench(
-    duration_s: float = 20.0, max_processes: int | None = None, repeats: int = 3
+    duration_s: float = 20.0, max_processes: int | None = None, repeats: int = 5
 ) -> dict[str, Any]:
     """Measure the costs above; seconds of wall time per run and their ratios."""
     scn, path = load_scenario(BENCH_SCENARIO)
@@ -66,6 +66,7 @@ def bench(
         "scenario": scn.name,
         "simulated_s": duration_s,
         "physics_steps": steps,
+        "repeats": repeats,
     }
     results["bare_loop_s"] = _best(bare_loop, repeats)
     results["bare_nstep_s"] = _best(bare_nstep, repeats)
@@ -131,6 +132,6 @@ def bench_table(r: dict[str, Any]) -> str:
         )
     head = (
         f"{r['scenario']}: {sim:g} s simulated, {r['physics_steps']} physics steps, "
-        "wall time best of 3 (batch: once)"
+        f"wall time best of {r['repeats']} (batch: once)"
     )
     return head + "\n" + table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)
