@@ -360,10 +360,13 @@ def log_info(
 # -- logging a run -----------------------------------------------------------------------------
 def _scene(result: RunResult, model: Any) -> SceneLogger:
     """A SceneLogger for ``model``: (MjModel, ModelIndex), an MjModel with joints named as JOINTS,
-    or None to build the run's model from its wearer and load (compiled from its spec: the scene
-    needs no ModelIndex, which costs a forward pass)."""
+    or None for the model the run stepped (``result.plant``) or, without one, the run's model built
+    from its wearer and load (compiled from its spec: the scene needs no ModelIndex, which costs a
+    forward pass)."""
     import mujoco
 
+    if model is None:
+        model = result.plant
     if model is None:
         from upes_twin.model import build_spec
 

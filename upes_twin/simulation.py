@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
@@ -41,6 +42,9 @@ class RunResult:
     signals: dict[str, np.ndarray] = field(default_factory=dict)
     signal_names: dict[str, tuple[str, ...]] = field(default_factory=dict)
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: The compiled model the run stepped and its index, (MjModel, ModelIndex): the recording's
+    #: 3D view reuses it instead of compiling the model again.
+    plant: tuple[Any, Any] | None = None
 
     def series(self, name: str) -> np.ndarray:
         """An observation row over time, (samples, 4): one of OBSERVATION."""
@@ -138,6 +142,7 @@ def run(
         gains,
         signals,
         {JOINTS[j]: tuple(c.SIGNALS) for j, c in ctrls},
+        plant=(twin.model, twin.index),
     )
     # Each sample goes straight into the result's arrays: no objects pile up over the run.
     chunk = max(1, round(chunk_s / dt)) if on_chunk is not None and chunk_s else n + 1
