@@ -213,11 +213,19 @@ class _PmaBase:
             self._coef = np.column_stack([np.broadcast_to(c, (n,)) for c in self._quadratic()])
         return self._coef
 
-    def _area_of_clipped(self, e: FArray) -> FArray:  # in place; e already in [0, emax]
-        raise NotImplementedError
+    def _area_of_clipped(self, e: FArray) -> FArray:
+        """alpha (e - beta)^2 - gamma in place; e already in [0, emax]."""
+        alpha, beta, gamma = self._quadratic()
+        np.subtract(e, beta, out=e)
+        np.square(e, out=e)
+        np.multiply(e, alpha, out=e)
+        return np.subtract(e, gamma, out=e)
 
-    def _slope_of_clipped(self, e: FArray) -> FArray:  # in place
-        raise NotImplementedError
+    def _slope_of_clipped(self, e: FArray) -> FArray:
+        """2 alpha (e - beta) in place."""
+        alpha, beta, _ = self._quadratic()
+        np.subtract(e, beta, out=e)
+        return np.multiply(e, 2.0 * alpha, out=e)
 
     def effective_area_m2(self, eps: ArrayLike, out: FArray | None = None) -> FArray:
         """Effective area A(eps) = dF/dp [m^2]; eps [-] clipped to [0, max_contraction], A >= 0."""
@@ -279,16 +287,6 @@ class TonduLopezPma(_PmaBase):
     def _quadratic(self) -> tuple[FArray, FArray, FArray]:
         return (np.array(self._c2), np.array(self._e1), np.array(self._c0))
 
-    def _area_of_clipped(self, e: FArray) -> FArray:
-        np.subtract(e, self._e1, out=e)
-        np.square(e, out=e)
-        np.multiply(e, self._c2, out=e)
-        return np.subtract(e, self._c0, out=e)
-
-    def _slope_of_clipped(self, e: FArray) -> FArray:
-        np.subtract(e, self._e1, out=e)
-        return np.multiply(e, 2.0 * self._c2, out=e)
-
 
 class ChouHannafordPma(_PmaBase):
     """Chou-Hannaford law, the paper's Eq. 12: F = p (3 L^2 - l^2) / (4 pi n^2), L = L0 (1 - eps).
@@ -318,20 +316,9 @@ class ChouHannafordPma(_PmaBase):
         # A(e) = c3 (1 - e)^2 - cl with c3 = 3 L0^2 / (4 pi n^2), cl = l^2 / (4 pi n^2).
         self._c3: FArray = 3.0 * length0**2 / (4.0 * math.pi * turns2)
         self._cl: FArray = fibre**2 / (4.0 * math.pi * turns2)
-        self._m2c3: FArray = -2.0 * self._c3
 
     def _quadratic(self) -> tuple[FArray, FArray, FArray]:
         return (np.asarray(self._c3), np.ones_like(self._c3), np.asarray(self._cl))
-
-    def _area_of_clipped(self, e: FArray) -> FArray:
-        np.subtract(1.0, e, out=e)
-        np.square(e, out=e)
-        np.multiply(e, self._c3, out=e)
-        return np.subtract(e, self._cl, out=e)
-
-    def _slope_of_clipped(self, e: FArray) -> FArray:
-        np.subtract(1.0, e, out=e)
-        return np.multiply(e, self._m2c3, out=e)
 
 
 def make_pma(params: PmaParams, rest_length_m: ArrayLike) -> Pma:
