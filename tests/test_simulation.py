@@ -32,6 +32,24 @@ def test_same_seed_same_numbers_other_seed_other_noise():
     assert not np.array_equal(a.observation, c.observation)
 
 
+def test_on_chunk_starts_before_the_first_step_and_covers_every_sample_once():
+    """The first callback (0, 0) comes with the model and no sample yet; then contiguous ranges
+    of chunk_s, each called once its samples are in the result."""
+    calls = []
+
+    def on_chunk(result, k0, k1):
+        calls.append((k0, k1))
+        assert result.plant is not None
+
+    res = run(parse_scenario(SHORT), on_chunk=on_chunk, chunk_s=0.5)
+    n = len(res.t)
+    assert calls[0] == (0, 0)
+    ranges = calls[1:]
+    assert ranges[0][0] == 0 and ranges[-1][1] == n
+    assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:], strict=False))
+    assert all(k1 - k0 == 100 for k0, k1 in ranges[:-1])  # 0.5 s at 200 Hz
+
+
 def test_undriven_joints_get_no_voltage_and_stay_empty():
     res = run(parse_scenario(SHORT))
     for j, name in enumerate(JOINTS):

@@ -99,7 +99,9 @@ def run(
 
     ``progress(t)`` is called about once per simulated second. ``on_chunk(result, k0, k1)`` is
     called each ``chunk_s`` of simulated time once samples k0..k1-1 are in ``result`` (live
-    streaming); the metrics exist only in the returned result.
+    streaming), and once with k0 = k1 = 0 before the first step, when the result's model and
+    arrays exist (for what can be sent before any sample); the metrics exist only in the returned
+    result.
     """
     params = params or scenario_params(scn, where)
     seed = scn.seed if seed is None else seed
@@ -163,6 +165,8 @@ def run(
     ]
     step, sample = twin.step, twin.sample
     next_event = events[0][0] if events else n
+    if on_chunk is not None:
+        on_chunk(result, 0, 0)
     for k in range(n):
         obs[k] = sample
         y = twin.measured
