@@ -334,6 +334,46 @@ def test_scene_poses_cables_and_pressure_colours(tmp_path, model):
     )
 
 
+def test_scene_shapes_are_the_model_geoms(tmp_path, model):
+    """Each drawn geom has its MuJoCo size (a capsule's length and radius, a box's half sizes)
+    and, unless it is a PMA (coloured by pressure), its colour."""
+    m, index = model
+    path = tmp_path / "shapes.rrd"
+    rec = rr.RecordingStream("shape_test")
+    rec.save(path)
+    scene = SceneLogger(m, index.qpos_adr, tendon_ids=index.tendon_id)
+    scene.log_static(rec)
+    rec.disconnect()
+    entities = _entities(path)
+
+    def static(geom, component):
+        for chunk in entities[geom.path]:
+            rb = chunk.to_record_batch()
+            if chunk.is_static and component in rb.schema.names:
+                return np.asarray(rb.column(component)[0].as_py(), dtype=float)
+        raise AssertionError(f"{geom.path}: no static {component}")
+
+    kinds = set()
+    for geom in scene.geoms:
+        size = m.geom_size[geom.gid]
+        kind = geom.archetype.__name__
+        kinds.add(kind)
+        if kind == "Capsules3D":
+            assert_allclose(static(geom, "Capsules3D:lengths"), [2 * size[1]], rtol=1e-6)
+            assert_allclose(static(geom, "Capsules3D:radii"), [size[0]], rtol=1e-6)
+        elif kind == "Cylinders3D":
+            assert_allclose(static(geom, "Cylinders3D:lengths"), [2 * size[1]], rtol=1e-6)
+            assert_allclose(static(geom, "Cylinders3D:radii"), [size[0]], rtol=1e-6)
+        elif kind == "Boxes3D" and m.geom_type[geom.gid] == mujoco.mjtGeom.mjGEOM_BOX:
+            assert_allclose(static(geom, "Boxes3D:half_sizes"), [size], rtol=1e-6)
+        if geom.pma_joint is None and kind != "Mesh3D":
+            rgba = m.geom_rgba[geom.gid] if m.geom_matid[geom.gid] < 0 else None
+            if rgba is not None:
+                packed = int(static(geom, f"{kind}:colors")[0])
+                assert packed == int.from_bytes(bytes(np.round(rgba * 255).astype(np.uint8)))
+    assert {"Capsules3D", "Cylinders3D", "Boxes3D"} <= kinds
+
+
 def test_verify_rejects_non_rrd(tmp_path, saved):
     text = tmp_path / "notes.rrd"
     text.write_text("not a recording\n")

@@ -57,8 +57,8 @@ PRESSURE_RAMP_RGB = np.array(
 ARC_POINTS = 16
 #: Rows per chunk of a cable column. Rerun's loading of a chunk of line strips grows with the
 #: square of its rows (`rerun rrd verify`: 4001 rows of 18 points 5.3 s, the same in 40 chunks
-#: 0.19 s), so long runs are sent in blocks of this many frames.
-CABLE_ROWS_PER_CHUNK = 100
+#: 0.19 s), so long runs are sent in blocks of this many frames (10 s of the 3D view at 25 Hz).
+CABLE_ROWS_PER_CHUNK = 250
 #: Visible geom groups (MuJoCo's viewer default shows groups 0, 1 and 2).
 VISIBLE_GROUPS = (0, 1, 2)
 #: Half thickness of a plane drawn as a flat box [m].
@@ -353,37 +353,38 @@ class SceneLogger:
         return out
 
     def _shape(self, g: int) -> tuple[type, dict] | None:
-        """The Rerun archetype and its fields for a geom, in the geom's own frame."""
+        """The Rerun archetype and its fields for a geom, in the geom's own frame: the values of
+        its one instance (a mesh: the whole mesh)."""
         m = self.model
         size = m.geom_size[g]
         solid = rr.components.FillMode.Solid
         match m.geom_type[g]:
             case _G.mjGEOM_BOX:
-                return rr.Boxes3D, {"half_sizes": [size], "fill_mode": solid}
+                return rr.Boxes3D, {"half_sizes": size, "fill_mode": solid}
             case _G.mjGEOM_SPHERE:
-                return rr.Ellipsoids3D, {"half_sizes": [[size[0]] * 3], "fill_mode": solid}
+                return rr.Ellipsoids3D, {"half_sizes": [size[0]] * 3, "fill_mode": solid}
             case _G.mjGEOM_ELLIPSOID:
-                return rr.Ellipsoids3D, {"half_sizes": [size], "fill_mode": solid}
+                return rr.Ellipsoids3D, {"half_sizes": size, "fill_mode": solid}
             case _G.mjGEOM_CAPSULE:
                 # Rerun's capsule starts at the origin along +z; MuJoCo's is centred.
                 return rr.Capsules3D, {
-                    "lengths": [2 * size[1]],
-                    "radii": [size[0]],
-                    "translations": [[0.0, 0.0, -size[1]]],
+                    "lengths": 2 * size[1],
+                    "radii": size[0],
+                    "translations": [0.0, 0.0, -size[1]],
                     "fill_mode": solid,
                 }
             case _G.mjGEOM_CYLINDER:
                 return rr.Cylinders3D, {
-                    "lengths": [2 * size[1]],
-                    "radii": [size[0]],
+                    "lengths": 2 * size[1],
+                    "radii": size[0],
                     "fill_mode": solid,
                 }
             case _G.mjGEOM_PLANE:
                 extent = max(float(m.stat.extent), 1.0)
                 half = [size[0] or extent, size[1] or extent, PLANE_HALF_THICKNESS_M]
                 return rr.Boxes3D, {
-                    "half_sizes": [half],
-                    "centers": [[0, 0, -half[2]]],
+                    "half_sizes": half,
+                    "centers": [0, 0, -half[2]],
                     "fill_mode": solid,
                 }
             case _G.mjGEOM_MESH:
@@ -452,8 +453,7 @@ class SceneLogger:
         if paths:
             poses = rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(np.array(quat)))
             cols += split_columns(paths, poses)
-        for geom in self.geoms:
-            cols += archetype_columns(geom.path, geom.archetype.from_fields(**geom.fields))
+        cols += self._geom_columns()
         if self.cables:
             tids = [t for t, _, _ in self.cables]
             look = rr.LineStrips3D.columns(
@@ -461,6 +461,21 @@ class SceneLogger:
                 colors=(np.asarray(m.tendon_rgba[tids]) * 255).round().astype(np.uint8),
             )
             cols += split_columns([path for _, path, _ in self.cables], look)
+        return cols
+
+    def _geom_columns(self) -> list[EntityColumn]:
+        """Every geom's shape and colour: one ``columns`` call per kind of shape (archetype and
+        fields), each geom one row of one instance; a mesh (rows of any size) on its own."""
+        kinds: dict[tuple[type, tuple[str, ...]], list[_Geom]] = {}
+        cols = []
+        for geom in self.geoms:
+            if geom.archetype is rr.Mesh3D:
+                cols += archetype_columns(geom.path, rr.Mesh3D.from_fields(**geom.fields))
+            else:
+                kinds.setdefault((geom.archetype, tuple(sorted(geom.fields))), []).append(geom)
+        for (archetype, fields), geoms in kinds.items():
+            values = {f: [g.fields[f] for g in geoms] for f in fields}
+            cols += split_columns([g.path for g in geoms], archetype.columns(**values))
         return cols
 
     def log_static(self, rec: rr.RecordingStream) -> None:
