@@ -140,7 +140,7 @@ def test_stdout_streams_a_valid_recording_and_keeps_text_off_stdout(tmp_path):
     from upes_twin.recording import read_series, verify_rrd
 
     verify_rrd(rrd)
-    t, _ = read_series(rrd, "/plots/left_elbow/force/measured")
+    t, _ = read_series(rrd, "/plots/left_elbow/force", "measured")
     assert len(t) == 241  # 1.2 s at 200 Hz, streamed in 0.5 s chunks, nothing lost or repeated
 
 
@@ -181,7 +181,7 @@ def test_scenario_scripts_take_rerun_flags(tmp_path, script, flags, joint):
         timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
-    t, _ = read_series(rrd, f"/plots/{joint}/force/measured")
+    t, _ = read_series(rrd, f"/plots/{joint}/force", "measured")
     assert len(t) == 201
 
 

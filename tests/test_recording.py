@@ -157,25 +157,20 @@ def test_entity_paths_and_sample_counts(saved):
     entities = _entities(path)
     n = len(res.t)
     for joint in res.driven:
-        paths = [
-            recording.plot_path(joint, *p.split("/"))
-            for p in (
-                "force/desired",
-                "force/measured",
-                "force/true",
-                "error",
-                "voltage",
-                "pressure",
-                "contraction",
-                "angle/true",
-                "angle/measured",
-            )
-        ]
-        paths += [recording.plot_path(joint, "controller", s) for s in res.signal_names[joint]]
-        for p in paths:
+        widths = {
+            "force": 3,
+            "error": 1,
+            "voltage": 1,
+            "pressure": 1,
+            "contraction": 1,
+            "angle": 2,
+            "controller": len(res.signal_names[joint]),
+        }
+        for plot, k in widths.items():
+            p = recording.plot_path(joint, plot)
             assert p in entities, p
             t, v = recording.read_series(path, p)
-            assert t.shape == v.shape == (n,), p
+            assert v.shape == ((n,) if k == 1 else (n, k)), p
             assert_allclose(t, res.t, rtol=0, atol=1e-9)
     for p in ("/info/scenario", "/info/params", "/info/metrics"):
         assert p in entities and all(c.is_static for c in entities[p])
@@ -186,7 +181,7 @@ def test_measured_force_exact(saved):
     res, path = saved
     y = res.series("measured_force_N")
     for joint in res.driven:
-        _, v = recording.read_series(path, recording.plot_path(joint, "force", "measured"))
+        _, v = recording.read_series(path, recording.plot_path(joint, "force"), "measured")
         assert_array_equal(v, y[:, JOINTS.index(joint)])
         _, e = recording.read_series(path, recording.plot_path(joint, "error"))
         assert_array_equal(e, res.desired[:, JOINTS.index(joint), 0] - y[:, JOINTS.index(joint)])
@@ -214,11 +209,11 @@ def test_chunked_equals_whole(tmp_path, model):
     rec.flush()
     rec.disconnect()
     recording.verify_rrd(path)
-    t, v = recording.read_series(path, recording.plot_path("left_elbow", "force", "measured"))
+    t, v = recording.read_series(path, recording.plot_path("left_elbow", "force"), "measured")
     assert_allclose(t, res.t, rtol=0, atol=1e-9)
     assert_array_equal(v, res.series("measured_force_N")[:, JOINTS.index("left_elbow")])
     chunks = _entities(path)["/world/left/elbow/forearm"]
-    # The 3D view is sent at SCENE_RATE_HZ (every 4th 200 Hz sample), across chunk boundaries.
+    # The 3D view is sent at SCENE_RATE_HZ (every 8th 200 Hz sample), across chunk boundaries.
     stride = round(200 / recording.SCENE_RATE_HZ)
     assert sum(c.num_rows for c in chunks if not c.is_static) == len(res.t[::stride])
     assert rr.chunk.RrdReader(path).blueprints(), "blueprint not sent"
@@ -388,6 +383,8 @@ def test_verify_rejects_non_rrd(tmp_path, saved):
         recording.verify_rrd(tmp_path / "missing.rrd")
     with pytest.raises(ConfigError, match="no scalar series"):
         recording.read_series(good, "/plots/nowhere")
+    with pytest.raises(ConfigError, match="allowed: desired, measured, true"):
+        recording.read_series(good, recording.plot_path("left_elbow", "force"), "tension")
 
 
 def test_save_keeps_old_file_on_failure(tmp_path, monkeypatch):
@@ -440,7 +437,7 @@ def test_real_run_recording(tmp_path):
     path = recording.save_run(res, tmp_path / "real.rrd")
     recording.verify_rrd(path)
     j = JOINTS.index("left_shoulder")
-    t, v = recording.read_series(path, recording.plot_path("left_shoulder", "force", "measured"))
+    t, v = recording.read_series(path, recording.plot_path("left_shoulder", "force"), "measured")
     assert v.shape == (len(res.t),)
     assert_array_equal(v, res.series("measured_force_N")[:, j])
     assert "/world/left/shoulder/cable" in _entities(path)

@@ -6,15 +6,17 @@ the columns of all entities in one Arrow record batch that Rerun splits into one
 ``send_chunks`` per range of samples; never one ``rr.log`` per sample. The static parts are
 logged once, one ``rec.log`` per entity (the recording's batcher thread builds their chunks).
 
-Per driven joint ``<joint>`` (units in each series' name):
+Per driven joint ``<joint>`` one entity per plot (units in each series' name); a plot of several
+series is one entity whose rows hold one scalar per series, in the order of ``PLOT_SERIES``:
 
-- ``/plots/<joint>/force/desired``, ``.../measured`` (load cell, what the controller sees),
-  ``.../true`` (cable tension) [N]: panel (a) of Figs. 8-15;
+- ``/plots/<joint>/force``: desired, measured (load cell, what the controller sees) and true
+  (cable tension) [N]: panel (a) of Figs. 8-15;
 - ``/plots/<joint>/error`` = desired - measured [N]: panel (b);
 - ``/plots/<joint>/voltage``, regulator input [V]: panel (c);
 - ``/plots/<joint>/pressure`` [bar], ``/plots/<joint>/contraction`` [-],
-  ``/plots/<joint>/angle/true`` and ``.../angle/measured`` (encoder) [deg];
-- ``/plots/<joint>/controller/<signal>``: the controller's internal signals (``SIGNALS``).
+  ``/plots/<joint>/angle``: true and measured (encoder) [deg];
+- ``/plots/<joint>/controller``: the controller's internal signals, in the order of its
+  ``SIGNALS``.
 
 The device is under ``/world`` (see :mod:`upes_twin.scene3d`); ``/info/scenario``,
 ``/info/params`` and ``/info/metrics`` are static markdown documents, so a recording explains
@@ -94,81 +96,87 @@ def plot_path(joint: str, *parts: str) -> str:
     return "/".join(["/plots", joint, *parts])
 
 
+#: The series of a multi-series plot, in the order of its scalars (``read_series`` columns).
+PLOT_SERIES = {"force": ("desired", "measured", "true"), "angle": ("true", "measured")}
+#: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled).
+SIGNAL_COLORS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+)
+
+
 def _series(
     result: RunResult, joint: str, rows: slice = slice(None)
-) -> list[tuple[str, np.ndarray, str, tuple | None]]:
-    """(entity path, values, series name with unit, colour) of one driven joint's samples
-    ``rows``."""
+) -> list[tuple[str, list[np.ndarray], list[str], list[tuple[int, int, int]]]]:
+    """One driven joint's plots over samples ``rows``: (entity path, the values of each of its
+    series, their names with units, their colours). A plot of several series is one entity whose
+    rows hold one scalar per series (what Rerun draws as several lines)."""
     j = JOINTS.index(joint)
     obs = result.observation[rows]
     desired = result.desired[rows, j, 0]
     measured = obs[:, _ROW["measured_force_N"], j]
     out = [
-        (plot_path(joint, "force", "desired"), desired, "desired [N]", COLORS["desired"]),
         (
-            plot_path(joint, "force", "measured"),
-            measured,
-            "measured (load cell) [N]",
-            COLORS["measured"],
-        ),
-        (
-            plot_path(joint, "force", "true"),
-            obs[:, _ROW["cable_tension_N"], j],
-            "true cable tension [N]",
-            COLORS["true"],
+            plot_path(joint, "force"),
+            [desired, measured, obs[:, _ROW["cable_tension_N"], j]],
+            ["desired [N]", "measured (load cell) [N]", "true cable tension [N]"],
+            [COLORS["desired"], COLORS["measured"], COLORS["true"]],
         ),
         (
             plot_path(joint, "error"),
-            desired - measured,
-            "error = desired - measured [N]",
-            COLORS["error"],
+            [desired - measured],
+            ["error = desired - measured [N]"],
+            [COLORS["error"]],
         ),
         (
             plot_path(joint, "voltage"),
-            result.voltage[rows, j],
-            "regulator voltage [V]",
-            COLORS["voltage"],
+            [result.voltage[rows, j]],
+            ["regulator voltage [V]"],
+            [COLORS["voltage"]],
         ),
         (
             plot_path(joint, "pressure"),
-            obs[:, _ROW["pressure_bar"], j],
-            "PMA pressure [bar]",
-            COLORS["pressure"],
+            [obs[:, _ROW["pressure_bar"], j]],
+            ["PMA pressure [bar]"],
+            [COLORS["pressure"]],
         ),
         (
             plot_path(joint, "contraction"),
-            obs[:, _ROW["contraction"], j],
-            "PMA contraction [-]",
-            COLORS["contraction"],
+            [obs[:, _ROW["contraction"], j]],
+            ["PMA contraction [-]"],
+            [COLORS["contraction"]],
         ),
         (
-            plot_path(joint, "angle", "true"),
-            np.degrees(obs[:, _ROW["joint_angle_rad"], j]),
-            "joint angle [deg]",
-            COLORS["angle_true"],
-        ),
-        (
-            plot_path(joint, "angle", "measured"),
-            np.degrees(obs[:, _ROW["measured_angle_rad"], j]),
-            "encoder angle [deg]",
-            COLORS["angle_measured"],
+            plot_path(joint, "angle"),
+            [
+                np.degrees(obs[:, _ROW["joint_angle_rad"], j]),
+                np.degrees(obs[:, _ROW["measured_angle_rad"], j]),
+            ],
+            ["joint angle [deg]", "encoder angle [deg]"],
+            [COLORS["angle_true"], COLORS["angle_measured"]],
         ),
     ]
+    names = list(result.signal_names.get(joint, ()))
     sig = result.signals.get(joint)
-    for i, name in enumerate(result.signal_names.get(joint, ())):
-        if sig is not None:
-            out.append(
-                (
-                    plot_path(joint, "controller", rr.escape_entity_path_part(name)),
-                    sig[rows, i],
-                    name,
-                    None,
-                )
+    if names and sig is not None:
+        colors = [SIGNAL_COLORS[i % len(SIGNAL_COLORS)] for i in range(len(names))]
+        out.append(
+            (
+                plot_path(joint, "controller"),
+                [sig[rows, i] for i in range(len(names))],
+                names,
+                colors,
             )
+        )
     return out
 
 
-# -- blueprint ---------------------------------------------------------------------------------
 def blueprint(driven: list[str]) -> rrb.Blueprint:
     """One row per driven joint with the paper's panels (a) force, (b) error, (c) voltage; on the
     right the 3D view above tabs with each joint's plant and controller signals and the info."""
@@ -389,19 +397,18 @@ def _scene(result: RunResult, model: Any) -> SceneLogger:
 
 
 def _style_columns(result: RunResult) -> list[EntityColumn]:
-    """Every series' name and colour (static rows; one ``SeriesLines.columns`` call each for
-    the coloured series and the others)."""
-    series = [s for joint in result.driven for s in _series(result, joint, slice(0, 0))]
-    colored = [(path, name, color) for path, _, name, color in series if color]
-    plain = [(path, name) for path, _, name, color in series if not color]
-    cols = []
-    if colored:
-        paths, names, colors = zip(*colored, strict=True)
-        cols += split_columns(paths, rr.SeriesLines.columns(names=names, colors=colors))
-    if plain:
-        paths, names = zip(*plain, strict=True)
-        cols += split_columns(paths, rr.SeriesLines.columns(names=names))
-    return cols
+    """Every plot's series names and colours: one static row per plot entity (one
+    ``SeriesLines.columns`` call for all of them)."""
+    plots = [p for joint in result.driven for p in _series(result, joint, slice(0, 0))]
+    if not plots:
+        return []
+    paths = [path for path, _, _, _ in plots]
+    names = [name for _, _, plot_names, _ in plots for name in plot_names]
+    colors = [color for _, _, _, plot_colors in plots for color in plot_colors]
+    columns = rr.SeriesLines.columns(names=names, colors=colors).partition(
+        [len(plot_names) for _, _, plot_names, _ in plots]
+    )
+    return split_columns(paths, columns)
 
 
 def log_static(
@@ -432,6 +439,14 @@ def log_static(
     return logger
 
 
+def _scalar_rows(values: list[np.ndarray], rows: int) -> pa.Array:
+    """``rows`` rows of ``Scalars:scalars``, each with one value of every series in ``values``."""
+    k = len(values)
+    flat = values[0] if k == 1 else np.column_stack(values).reshape(-1)
+    offsets = pa.array(np.arange(0, rows * k + 1, k, dtype=np.int32))
+    return pa.ListArray.from_arrays(offsets, pa.array(flat, pa.float64()))
+
+
 def log_chunk(
     result: RunResult,
     rec: rr.RecordingStream,
@@ -449,9 +464,8 @@ def log_chunk(
     k0, k1 = max(0, int(k0)), min(n, int(k1))
     if k1 <= k0:
         return
-    offsets = pa.array(np.arange(k1 - k0 + 1, dtype=np.int32))
     cols = [
-        (path, _SCALARS, pa.ListArray.from_arrays(offsets, pa.array(values, pa.float64())))
+        (path, _SCALARS, _scalar_rows(values, k1 - k0))
         for joint in result.driven
         for path, values, _, _ in _series(result, joint, slice(k0, k1))
     ]
@@ -649,8 +663,20 @@ def verify_rrd(path: str | Path) -> None:
     raise ConfigError(f"{path}: invalid recording: {reason}")
 
 
-def read_series(path: str | Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    """Times [s] and values of a scalar series in a recording: (n,) and (n,) or (n, k)."""
+def read_series(
+    path: str | Path, entity: str, series: str | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and values of a plot in a recording: (n,) and (n,), or (n, k) for a plot of k
+    series; ``series`` (e.g. ``"measured"`` of a ``force`` plot, see ``PLOT_SERIES``) picks one.
+    """
+    column = None
+    if series is not None:
+        names = PLOT_SERIES.get(entity.rstrip("/").rsplit("/", 1)[-1], ())
+        if series not in names:
+            raise ConfigError(
+                f"{entity}: no series {series!r} (allowed: {', '.join(names) or 'none'})"
+            )
+        column = names.index(series)
     try:
         reader = rr.chunk.RrdReader(path)
         chunks = list(
@@ -675,6 +701,10 @@ def read_series(path: str | Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
         raise ConfigError(f"{path}: no scalar series at {entity}")
     t = np.concatenate(times)
     v = np.concatenate(values)
+    if column is not None:
+        if v.ndim != 2 or v.shape[1] <= column:
+            raise ConfigError(f"{path}: {entity}: no column for series {series!r}")
+        v = v[:, column]
     order = np.argsort(t, kind="stable")
     return t[order] / 1e9, v[order]
 
@@ -735,6 +765,7 @@ def replay(path: str | Path, web: bool = False) -> int:
 
 
 __all__ = [
+    "PLOT_SERIES",
     "RunRecorder",
     "blueprint",
     "info_columns",
