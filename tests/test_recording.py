@@ -150,6 +150,7 @@ def test_saved_recording_verifies(saved):
     _, path = saved
     recording.verify_rrd(path)
     assert not list(path.parent.glob(".*.tmp")), "temporary file left behind"
+    assert rr.chunk.RrdReader(path).blueprints(), "blueprint not in the file"
 
 
 def test_entity_paths_and_sample_counts(saved):

@@ -83,8 +83,9 @@ COLORS = {
 _ROW = {name: i for i, name in enumerate(OBSERVATION)}
 
 
-#: Frame rate of the 3D view [Hz]; the plots keep every 200 Hz sample.
-SCENE_RATE_HZ = 50.0
+#: Frame rate of the 3D view [Hz] (video rate); the plots keep every 200 Hz sample. In the bundled
+#: scenarios no joint turns more than 0.8 deg between two frames (jump_elbow_pid, the fastest).
+SCENE_RATE_HZ = 25.0
 #: Simulated seconds between the run's callbacks while recording (:func:`run_recorded`).
 RECORD_CHUNK_S = 0.5
 #: The component of a scalar series (its descriptor; the values are built directly in Arrow).
@@ -473,7 +474,8 @@ def log_chunk(
         make_chunks(cols, rr.TimeColumn(TIMELINE, duration=result.t[k0:k1])), recording=rec
     )
     if scene is not None:
-        # The 3D view at SCENE_RATE_HZ: plenty for the eye, a quarter of the cost of 200 Hz.
+        # The 3D view at SCENE_RATE_HZ, on the samples whose index is a multiple of the stride
+        # (so chunks of any size give the same frames).
         stride = (
             max(1, round(1.0 / (SCENE_RATE_HZ * float(result.t[1] - result.t[0])))) if n > 1 else 1
         )
@@ -542,12 +544,12 @@ class RunRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        self._model, self._with_scene = model, scene
+        self._model, self._with_scene, self._driven = model, scene, list(driven)
         self._started = False
         self._scene: SceneLogger | None = None
         self._rec = rr.RecordingStream(APP_ID)
         try:
-            self._rec.save(self._tmp, default_blueprint=blueprint(driven))
+            self._rec.save(self._tmp)
         except BaseException:
             self.abort()
             raise
@@ -574,6 +576,9 @@ class RunRecorder:
         n = len(result.t)
         self.on_chunk(result, 0, n)
         log_chunk(result, self._rec, 0, n, scene=self._scene)
+        # Built while Rerun encodes the samples; the viewer takes it as the default wherever it
+        # is in the file.
+        self._rec.send_blueprint(blueprint(self._driven), make_active=False, make_default=True)
         log_info(result, self._rec, ["metrics"])
         self._rec.flush()
         self._rec.disconnect()
