@@ -12,7 +12,8 @@ Compared on the same compiled model and the same simulated time (the bilateral s
 - batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
   processes, pool start-up included.
 
-Each single-process figure is the best of ``repeats`` runs (the least disturbed by the machine).
+Each single-process figure is the best of ``repeats`` rounds (the least disturbed by the machine),
+each round running all four in turn.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,12 +36,15 @@ from upes_twin.twin import Twin
 BENCH_SCENARIO = "bilateral_260"
 
 
-def _best(fn, repeats: int) -> float:
-    best = float("inf")
+def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
+    """The best wall time [s] of each of ``fns`` over ``repeats`` rounds, each round running every
+    function once in turn (so a slow spell of the machine hits all of them, not one)."""
+    best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
     return best
 
 
@@ -68,14 +73,20 @@ def bench(
         "physics_steps": steps,
         "repeats": repeats,
     }
-    results["bare_loop_s"] = _best(bare_loop, repeats)
-    results["bare_nstep_s"] = _best(bare_nstep, repeats)
-    results["twin_s"] = _best(lambda: run(scn, path), repeats)
-    with tempfile.TemporaryDirectory() as tmp:
-        from upes_twin.recording import run_recorded
+    from upes_twin.recording import run_recorded
 
+    with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"  # rewritten by each repeat, as a repeated --save would be
-        results["twin_rrd_s"] = _best(lambda: run_recorded(scn, path, rrd), repeats)
+        best = _best_interleaved(
+            {
+                "bare_loop_s": bare_loop,
+                "bare_nstep_s": bare_nstep,
+                "twin_s": lambda: run(scn, path),
+                "twin_rrd_s": lambda: run_recorded(scn, path, rrd),
+            },
+            repeats,
+        )
+    results.update(best)
     results["twin_over_bare_loop"] = results["twin_s"] / results["bare_loop_s"]
     results["twin_over_bare_nstep"] = results["twin_s"] / results["bare_nstep_s"]
     results["rrd_over_twin"] = results["twin_rrd_s"] / results["twin_s"]
@@ -132,6 +143,6 @@ def bench_table(r: dict[str, Any]) -> str:
         )
     head = (
         f"{r['scenario']}: {sim:g} s simulated, {r['physics_steps']} physics steps, "
-        f"wall time best of {r['repeats']} (batch: once)"
+        f"wall time best of {r['repeats']} interleaved rounds (batch: once)"
     )
     return head + "\n" + table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)
