@@ -522,15 +522,14 @@ class RunRecorder:
     """Records a run into an .rrd file, started with the run and finished when it ends.
 
     ``run(..., on_chunk=recorder.on_chunk)``, then ``recorder.finish(result)``; or
-    :func:`run_recorded`. The constructor opens the file with the blueprint and the first
-    :meth:`on_chunk` sends the static parts (with the scenario and parameter documents), so Rerun
-    encodes and writes them on its own threads while the run goes on. :meth:`finish` sends the
-    samples, the series first (most of the bytes: their encoding overlaps building the 3D
-    frames), then the metrics document.
+    :func:`run_recorded`. The constructor opens the file; the first :meth:`on_chunk` (``run``
+    calls it before the first step) sends the static parts with the scenario and parameter
+    documents, which Rerun encodes and writes on its own threads while the run goes on.
+    :meth:`finish` sends the samples (the series first: most of the bytes, encoded while the 3D
+    frames are built), then the blueprint and the metrics document.
 
-    The samples are not sent while the run goes on: measured on 2 cores, building their chunks
-    between simulation steps costs about a quarter more (cold caches) than building them after
-    the run, more than the encoding it would move off the end.
+    The samples are not sent while the run goes on: measured on 2 cores, sending them in 2.5, 5 or
+    10 s pieces is no faster, as Rerun's encoding then competes with the simulation.
 
     The data goes to a temporary file next to ``path`` that replaces ``path`` only in
     :meth:`finish`, so an existing recording is never left half-written: :meth:`abort`, or an
@@ -563,7 +562,7 @@ class RunRecorder:
 
     def on_chunk(self, result: RunResult, k0: int, k1: int) -> None:
         """A run's ``on_chunk``: the first call sends the static parts (the scenario, the series'
-        names, the 3D geometry: all known once the run has started)."""
+        names, the 3D geometry: all known once the run has its model)."""
         if not self._started:
             self._rec.send_recording_name(result.scenario.name)
             self._scene = log_static(
