@@ -99,7 +99,7 @@ def plot_path(joint: str, *parts: str) -> str:
 
 #: The series of a multi-series plot, in the order of its scalars (``read_series`` columns).
 PLOT_SERIES = {"force": ("desired", "measured", "true"), "angle": ("true", "measured")}
-#: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled).
+#: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled; matplotlib's tab10).
 SIGNAL_COLORS = (
     (31, 119, 180),
     (255, 127, 14),
@@ -178,6 +178,7 @@ def _series(
     return out
 
 
+# -- blueprint ---------------------------------------------------------------------------------
 def blueprint(driven: list[str]) -> rrb.Blueprint:
     """One row per driven joint with the paper's panels (a) force, (b) error, (c) voltage; on the
     right the 3D view above tabs with each joint's plant and controller signals and the info."""
