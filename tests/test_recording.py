@@ -370,6 +370,35 @@ def test_scene_shapes_are_the_model_geoms(tmp_path, model):
     assert {"Capsules3D", "Cylinders3D", "Boxes3D"} <= kinds
 
 
+def test_scene_draws_a_mesh_geom_with_its_vertices(tmp_path):
+    """A mesh geom (none in the UPES model) is drawn as Mesh3D with MuJoCo's vertices."""
+    joints = "".join(
+        f'<body name="b{i}"><joint name="{name}" axis="0 1 0"/>'
+        f'<geom type="capsule" size="0.01 0.05"/></body>'
+        for i, name in enumerate(JOINTS)
+    )
+    xml = f"""<mujoco><asset><mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/>
+      </asset><worldbody><geom name="block" type="mesh" mesh="tet" rgba="0.2 0.4 0.6 1"/>
+      {joints}</worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    path = tmp_path / "mesh.rrd"
+    rec = rr.RecordingStream("mesh_test")
+    rec.save(path)
+    scene = SceneLogger(m, [int(m.joint(name).qposadr[0]) for name in JOINTS])
+    scene.log_static(rec)
+    rec.disconnect()
+    (geom,) = [g for g in scene.geoms if g.archetype is rr.Mesh3D]
+    rb = next(
+        c.to_record_batch()
+        for c in _entities(path)[geom.path]
+        if "Mesh3D:vertex_positions" in c.to_record_batch().schema.names
+    )
+    vertices = np.asarray(rb.column("Mesh3D:vertex_positions")[0].as_py())
+    assert_allclose(vertices, m.mesh_vert, atol=1e-7)  # float32 stored
+    albedo = int(rb.column("Mesh3D:albedo_factor")[0].as_py()[0])
+    assert albedo == int.from_bytes(bytes([51, 102, 153, 255]))
+
+
 def test_verify_rejects_non_rrd(tmp_path, saved):
     text = tmp_path / "notes.rrd"
     text.write_text("not a recording\n")
