@@ -3,7 +3,8 @@
 The twin's per-sample path works on four joints; in Python each operation costs more than the
 arithmetic it does. The drive-train components (regulator, pressure hysteresis, PMA law, area
 drift, sensors) write their per-joint arithmetic once as compiled functions, which their own array
-methods and the twin's fused per-sample kernel (:mod:`upes_twin.drivetrain`) both call.
+methods and the twin's fused per-sample kernel (:mod:`upes_twin.drivetrain`) both call. The 3D
+scene's cable arcs (:mod:`upes_twin.scene3d`) use the same decorator.
 ``cache=True`` keeps the machine code on disk (``__pycache__``), so only the first run compiles.
 """
 

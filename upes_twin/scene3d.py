@@ -44,6 +44,7 @@ import pyarrow as pa
 import rerun as rr
 from rerun.chunk import Chunk
 
+from upes_twin.jit import kernel
 from upes_twin.joints import JOINTS, SIDES
 
 TIMELINE = "sim_time"
@@ -627,39 +628,58 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 def _arc_cylinder(p0, p1, p2, c, a):
     """Points (nf, ARC_POINTS, 3) from tangent point p1 to p2 around the axis (c, a) of a
     cylinder, turning the way the cable arrives from p0 (so arcs over 180 degrees are right)."""
-    v1, v2 = p1 - c, p2 - c
-    h1 = np.einsum("ij,ij->i", v1, a)
-    h2 = np.einsum("ij,ij->i", v2, a)
-    r1 = v1 - h1[:, None] * a
-    r2 = v2 - h2[:, None] * a
-    big1 = np.linalg.norm(r1, axis=1)
-    big2 = np.linalg.norm(r2, axis=1)
-    e1 = r1 / np.maximum(big1, 1e-12)[:, None]
-    e2 = np.cross(a, e1)
-    theta2 = np.arctan2(np.einsum("ij,ij->i", r2, e2), np.einsum("ij,ij->i", r2, e1))
-    turn = np.sign(np.einsum("ij,ij->i", p1 - p0, e2)) if p0 is not None else np.zeros(len(c))
+    out = np.empty((len(c), ARC_POINTS, 3))
+    _arc_cylinder_points(p1 if p0 is None else p0, p0 is not None, p1, p2, c, a, out)
+    return out
+
+
+@kernel
+def _arc_cylinder_points(p0, turned, p1, p2, c, a, out):  # pragma: no cover - compiled
+    """Fill ``out`` (nf, K, 3) with :func:`_arc_cylinder`'s points; ``turned``: use ``p0``.
+
+    Compiled, in scalars: one pass over every frame's arc instead of some thirty NumPy passes.
+    """
     two_pi = 2.0 * np.pi
-    delta = np.where(
-        turn > 0, np.mod(theta2, two_pi), np.where(turn < 0, -np.mod(-theta2, two_pi), theta2)
-    )
-    u = np.linspace(0.0, 1.0, ARC_POINTS)[None, :]
-    th = delta[:, None] * u
-    rad = big1[:, None] + (big2 - big1)[:, None] * u
-    h = h1[:, None] + (h2 - h1)[:, None] * u
-    cos, sin = np.cos(th), np.sin(th)
-    # Coordinate-major: each coordinate on contiguous (nf, ARC_POINTS) arrays, in place, then one
-    # transposed view (a third of the cost of broadcasting to (nf, ARC_POINTS, 3); the same
-    # operations in the same order, so the same numbers).
-    out = np.empty((3, *th.shape))
-    part = np.empty_like(th)
-    for x in range(3):
-        np.multiply(h, a[:, x, None], out=out[x])
-        out[x] += c[:, x, None]
-        np.multiply(cos, e1[:, x, None], out=part)
-        part += sin * e2[:, x, None]
-        part *= rad
-        out[x] += part
-    return out.transpose(1, 2, 0)
+    last = out.shape[1] - 1
+    r1, r2, e1, e2 = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for i in range(out.shape[0]):
+        ax, ay, az = a[i, 0], a[i, 1], a[i, 2]
+        h1 = h2 = 0.0
+        for x in range(3):
+            h1 += (p1[i, x] - c[i, x]) * a[i, x]
+            h2 += (p2[i, x] - c[i, x]) * a[i, x]
+        for x in range(3):
+            r1[x] = p1[i, x] - c[i, x] - h1 * a[i, x]
+            r2[x] = p2[i, x] - c[i, x] - h2 * a[i, x]
+        big1 = np.sqrt(r1[0] ** 2 + r1[1] ** 2 + r1[2] ** 2)
+        big2 = np.sqrt(r2[0] ** 2 + r2[1] ** 2 + r2[2] ** 2)
+        for x in range(3):
+            e1[x] = r1[x] / max(big1, 1e-12)
+        e2[0] = ay * e1[2] - az * e1[1]
+        e2[1] = az * e1[0] - ax * e1[2]
+        e2[2] = ax * e1[1] - ay * e1[0]
+        theta2 = np.arctan2(
+            r2[0] * e2[0] + r2[1] * e2[1] + r2[2] * e2[2],
+            r2[0] * e1[0] + r2[1] * e1[1] + r2[2] * e1[2],
+        )
+        turn = 0.0
+        if turned:
+            for x in range(3):
+                turn += (p1[i, x] - p0[i, x]) * e2[x]
+        if turn > 0:
+            delta = np.mod(theta2, two_pi)
+        elif turn < 0:
+            delta = -np.mod(-theta2, two_pi)
+        else:
+            delta = theta2
+        for k in range(last + 1):
+            u = k / last
+            th = delta * u
+            rad = big1 + (big2 - big1) * u
+            h = h1 + (h2 - h1) * u
+            cos, sin = np.cos(th), np.sin(th)
+            for x in range(3):
+                out[i, k, x] = c[i, x] + h * a[i, x] + rad * (cos * e1[x] + sin * e2[x])
 
 
 def _arc_sphere(p1, p2, c):
