@@ -19,7 +19,7 @@ from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams
 from upes_twin.scenario import load_scenario
-from upes_twin.scene3d import ARC_POINTS, SceneLogger, pressure_colors
+from upes_twin.scene3d import ARC_POINTS, CABLE_ROWS_PER_CHUNK, SceneLogger, pressure_colors
 from upes_twin.simulation import RunResult
 from upes_twin.twin import OBSERVATION
 
@@ -328,6 +328,18 @@ def test_scene_poses_cables_and_pressure_colours(tmp_path, model):
     assert all("Capsules3D:colors" not in c.to_record_batch().schema.names for c in static), (
         "a static colour would hide the pressure colour"
     )
+
+
+def test_cable_blocks_are_even_and_bounded(model):
+    """A long replay's cables go in equal blocks of about CABLE_ROWS_PER_CHUNK frames (Rerun
+    loads a chunk of line strips in time growing with the square of its rows)."""
+    m, index = model
+    scene = SceneLogger(m, index.qpos_adr, tendon_ids=index.tendon_id)
+    n = 2 * CABLE_ROWS_PER_CHUNK + 1  # 20 s at 25 Hz: 501 frames
+    groups = list(scene.frame_chunks(np.arange(n) * 0.04, np.zeros((n, 4))))
+    cable_blocks = [{c.num_rows for c in chunks} for chunks in groups[1:]]
+    assert sorted(cable_blocks, key=min) == [{CABLE_ROWS_PER_CHUNK}, {CABLE_ROWS_PER_CHUNK + 1}]
+    assert all(len(chunks) == len(scene.cables) for chunks in groups[1:])
 
 
 def test_scene_shapes_are_the_model_geoms(tmp_path, model):

@@ -58,7 +58,8 @@ PRESSURE_RAMP_RGB = np.array(
 ARC_POINTS = 16
 #: Rows per chunk of a cable column. Rerun's loading of a chunk of line strips grows with the
 #: square of its rows (`rerun rrd verify`: 4001 rows of 18 points 5.3 s, the same in 40 chunks
-#: 0.19 s), so long runs are sent in blocks of this many frames (10 s of the 3D view at 25 Hz).
+#: 0.19 s), so long runs are sent in equal blocks of about this many frames (10 s of the 3D view
+#: at 25 Hz; at most 1.5 times as many: the 501 frames of 20 s go in two blocks, not three).
 CABLE_ROWS_PER_CHUNK = 250
 #: Visible geom groups (MuJoCo's viewer default shows groups 0, 1 and 2).
 VISIBLE_GROUPS = (0, 1, 2)
@@ -572,13 +573,14 @@ class SceneLogger:
         return out
 
     def _cable_chunks(self, t: np.ndarray, f: _Frames) -> Iterator[list[Chunk]]:
-        """The cables' line strips, block after block of CABLE_ROWS_PER_CHUNK frames (all cables
-        of a block in one conversion)."""
+        """The cables' line strips in equal blocks of about CABLE_ROWS_PER_CHUNK frames (all
+        cables of a block in one conversion)."""
         if not self.cables:
             return
         strips = _cable_strips(self.model, f, [tid for tid, _, _ in self.cables])
-        for k0 in range(0, t.size, CABLE_ROWS_PER_CHUNK):
-            k1 = min(t.size, k0 + CABLE_ROWS_PER_CHUNK)
+        blocks = max(1, round(t.size / CABLE_ROWS_PER_CHUNK))
+        edges = np.linspace(0, t.size, blocks + 1).round().astype(int)
+        for k0, k1 in zip(edges[:-1], edges[1:], strict=True):
             cols = [
                 (path, _STRIPS.descriptor, strip_rows(s[k0:k1]))
                 for (_, path, _), s in zip(self.cables, strips, strict=True)
