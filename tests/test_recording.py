@@ -11,6 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import rerun as rr
+import rerun.blueprint as rrb
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.spatial.transform import Rotation
 
@@ -220,6 +221,13 @@ def test_chunked_equals_whole(tmp_path, model):
     assert rr.chunk.RrdReader(path).blueprints(), "blueprint not sent"
 
 
+def _views(part: object) -> list:
+    """The views of a blueprint container, depth first."""
+    if isinstance(part, rrb.View):
+        return [part]
+    return [v for sub in part.contents for v in _views(sub)]
+
+
 def test_blueprint_rows():
     driven = list(JOINTS)
     bp = recording.blueprint(driven)
@@ -231,6 +239,20 @@ def test_blueprint_rows():
             f"/plots/{joint}/error",
             f"/plots/{joint}/voltage",
         ]
+
+
+def test_blueprint_shows_every_plot_once(saved):
+    """Every plot entity of a recording is in exactly one view: its own (its origin, with the
+    default contents ``$origin/**``) or a plot of every driven joint (contents listed)."""
+    res, path = saved
+    recorded = sorted(p for p in _entities(path) if p.startswith("/plots/"))
+    shown = []
+    for view in _views(recording.blueprint(res.driven).root_container):
+        if isinstance(view, rrb.TimeSeriesView):
+            contents = view.contents
+            shown += [str(view.origin)] if contents == "$origin/**" else list(contents)
+    assert sorted(shown) == recorded
+    assert len(recorded) == 7 * len(res.driven)
 
 
 def _transform_at(chunks: list, k: int) -> tuple[np.ndarray, Rotation] | None:

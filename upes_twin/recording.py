@@ -67,18 +67,17 @@ WORLD = "/world"
 WEB_VIEWER_PORT = 9090
 #: Port of the gRPC server the web viewer reads the recording from (rerun's default).
 GRPC_PORT = 9876
-#: Series colours (RGB): desired, measured, true force; error; voltage; others.
+#: Series colours (RGB): desired, measured, true force; error; voltage.
 COLORS = {
     "desired": (40, 40, 40),
     "measured": (31, 119, 180),
     "true": (255, 127, 14),
     "error": (214, 39, 40),
     "voltage": (44, 160, 44),
-    "pressure": (148, 103, 189),
-    "contraction": (140, 86, 75),
-    "angle_true": (255, 127, 14),
-    "angle_measured": (31, 119, 180),
 }
+#: Colour of each joint (in the order of JOINTS) in the plots that show every driven joint
+#: (pressure, contraction, angle); its encoder angle is drawn lighter. Matplotlib's tab10.
+JOINT_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40))
 
 _ROW = {name: i for i, name in enumerate(OBSERVATION)}
 
@@ -112,6 +111,12 @@ SIGNAL_COLORS = (
 )
 
 
+def _lighter(color: tuple[int, int, int]) -> tuple[int, int, int]:
+    """``color`` halfway to white."""
+    r, g, b = color
+    return ((r + 255) // 2, (g + 255) // 2, (b + 255) // 2)
+
+
 def _series(
     result: RunResult, joint: str, rows: slice = slice(None)
 ) -> list[tuple[str, list[np.ndarray], list[str], list[tuple[int, int, int]]]]:
@@ -119,6 +124,7 @@ def _series(
     series, their names with units, their colours). A plot of several series is one entity whose
     rows hold one scalar per series (what Rerun draws as several lines)."""
     j = JOINTS.index(joint)
+    color = JOINT_COLORS[j]
     obs = result.observation[rows]
     desired = result.desired[rows, j, 0]
     measured = obs[:, _ROW["measured_force_N"], j]
@@ -144,14 +150,14 @@ def _series(
         (
             plot_path(joint, "pressure"),
             [obs[:, _ROW["pressure_bar"], j]],
-            ["PMA pressure [bar]"],
-            [COLORS["pressure"]],
+            [f"{joint} PMA pressure [bar]"],
+            [color],
         ),
         (
             plot_path(joint, "contraction"),
             [obs[:, _ROW["contraction"], j]],
-            ["PMA contraction [-]"],
-            [COLORS["contraction"]],
+            [f"{joint} PMA contraction [-]"],
+            [color],
         ),
         (
             plot_path(joint, "angle"),
@@ -159,8 +165,8 @@ def _series(
                 np.degrees(obs[:, _ROW["joint_angle_rad"], j]),
                 np.degrees(obs[:, _ROW["measured_angle_rad"], j]),
             ],
-            ["joint angle [deg]", "encoder angle [deg]"],
-            [COLORS["angle_true"], COLORS["angle_measured"]],
+            [f"{joint} joint angle [deg]", f"{joint} encoder angle [deg]"],
+            [color, _lighter(color)],
         ),
     ]
     names = list(result.signal_names.get(joint, ()))
@@ -181,44 +187,47 @@ def _series(
 # -- blueprint ---------------------------------------------------------------------------------
 def blueprint(driven: list[str]) -> rrb.Blueprint:
     """One row per driven joint with the paper's panels (a) force, (b) error, (c) voltage; on the
-    right the 3D view above tabs with each joint's plant and controller signals and the info."""
-    rows = []
-    tabs = []
-    for joint in driven:
-        rows.append(
-            rrb.Horizontal(
-                rrb.TimeSeriesView(origin=plot_path(joint, "force"), name=f"{joint} (a) force [N]"),
-                rrb.TimeSeriesView(
-                    origin=plot_path(joint, "error"), name=f"{joint} (b) control error [N]"
-                ),
-                rrb.TimeSeriesView(
-                    origin=plot_path(joint, "voltage"), name=f"{joint} (c) regulator voltage [V]"
-                ),
-                name=joint,
-            )
+    right the 3D view above tabs with the info documents, the PMAs' pressure and contraction and
+    the joint angles of every driven joint in one plot each, and each joint's controller signals.
+    """
+    rows = [
+        rrb.Horizontal(
+            rrb.TimeSeriesView(origin=plot_path(joint, "force"), name=f"{joint} (a) force [N]"),
+            rrb.TimeSeriesView(
+                origin=plot_path(joint, "error"), name=f"{joint} (b) control error [N]"
+            ),
+            rrb.TimeSeriesView(
+                origin=plot_path(joint, "voltage"), name=f"{joint} (c) regulator voltage [V]"
+            ),
+            name=joint,
         )
-        tabs.append(
-            rrb.Vertical(
-                rrb.TimeSeriesView(
-                    origin=plot_path(joint, "pressure"), name=f"{joint} pressure [bar]"
-                ),
-                rrb.TimeSeriesView(
-                    origin=plot_path(joint, "contraction"), name=f"{joint} contraction [-]"
-                ),
-                rrb.TimeSeriesView(origin=plot_path(joint, "angle"), name=f"{joint} angle [deg]"),
-                rrb.TimeSeriesView(
-                    origin=plot_path(joint, "controller"), name=f"{joint} controller signals"
-                ),
-                name=joint,
-            )
+        for joint in driven
+    ]
+
+    def every_joint(plot: str, name: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(
+            origin="/plots", contents=[plot_path(joint, plot) for joint in driven], name=name
         )
+
+    plant = rrb.Vertical(
+        every_joint("pressure", "PMA pressure [bar]"),
+        every_joint("contraction", "PMA contraction [-]"),
+        every_joint("angle", "joint angle [deg]"),
+        name="PMAs and joints",
+    )
+    controllers = [
+        rrb.TimeSeriesView(
+            origin=plot_path(joint, "controller"), name=f"{joint} controller signals"
+        )
+        for joint in driven
+    ]
     info = [
         rrb.TextDocumentView(origin=f"/info/{k}", name=k) for k in ("scenario", "metrics", "params")
     ]
     plots = rrb.Vertical(*rows, name="Figs. 8-15: (a) force, (b) error, (c) voltage")
     right = rrb.Vertical(
         rrb.Spatial3DView(origin=WORLD, name="UPES"),
-        rrb.Tabs(*info, *tabs),
+        rrb.Tabs(*info, plant, *controllers),
         row_shares=[3, 2],
     )
     return rrb.Blueprint(
