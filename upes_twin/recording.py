@@ -578,6 +578,9 @@ class RunRecorder:
             self._scene = log_static(
                 result, self._rec, model=self._model, scene=self._with_scene, info=_BEFORE_METRICS
             )
+            # Rerun's batcher holds logged rows until its next tick (measured: 0.25-0.5 s), after
+            # a 20 s run has ended: start their encoding now, on Rerun's threads, without waiting.
+            self._rec.flush(timeout_sec=0)
             self._started = True
 
     def finish(self, result: RunResult) -> Path:
