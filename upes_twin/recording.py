@@ -594,13 +594,35 @@ class RunRecorder:
         log_info(result, self._rec, ["metrics"])
         self._rec.flush()
         self._rec.disconnect()
-        os.replace(self._tmp, self.path)
+        move_into_place(self._tmp, self.path)
         return self.path
 
     def abort(self) -> None:
         """Stop recording and remove the temporary file; ``path`` is left as it was."""
         self._rec.disconnect()
         self._tmp.unlink(missing_ok=True)
+
+
+def move_into_place(tmp: Path, path: Path) -> None:
+    """Rename the finished file ``tmp`` to ``path``. An old file at ``path`` is renamed aside
+    first and removed last: if the process dies in between it is still there, and if the move
+    fails it is put back.
+
+    Not ``os.replace``: ext4 writes a file renamed over another out to disk at once
+    (``auto_da_alloc``), 3 ms for a 4 MB recording. Nothing here waits for the disk (no fsync,
+    as before): the kernel writes the file out in its own time.
+    """
+    if not path.is_file():  # nothing to keep (or a directory: os.replace says why it fails)
+        os.replace(tmp, path)
+        return
+    old = tmp.with_name(tmp.name + ".old")
+    path.rename(old)
+    try:
+        tmp.rename(path)
+    except BaseException:
+        old.rename(path)
+        raise
+    old.unlink()
 
 
 def run_recorded(
