@@ -12,8 +12,8 @@ Compared on the same compiled model and the same simulated time (the bilateral s
 - batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
   processes, pool start-up included.
 
-Each single-process figure is the best of ``repeats`` rounds (the least disturbed by the machine),
-each round running all four in turn.
+Each figure is the best of several rounds (the least disturbed by the machine), each round
+running every measure of its group in turn: the four single-process ones, the worker pools.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -49,9 +50,13 @@ def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[s
 
 
 def bench(
-    duration_s: float = 20.0, max_processes: int | None = None, repeats: int = 5
+    duration_s: float = 20.0,
+    max_processes: int | None = None,
+    repeats: int = 5,
+    batch_repeats: int = 3,
 ) -> dict[str, Any]:
-    """Measure the costs above; seconds of wall time per run and their ratios."""
+    """Measure the costs above; seconds of wall time per run and their ratios. ``repeats`` and
+    ``batch_repeats``: interleaved rounds of the single-process and of the batch measures."""
     scn, path = load_scenario(BENCH_SCENARIO)
     scn = scn.model_copy(update={"duration_s": duration_s})
     twin = Twin(seed=scn.seed)
@@ -93,11 +98,12 @@ def bench(
 
     max_processes = max_processes or os.cpu_count() or 1
     jobs = [Job(scn.model_dump(), str(path), seed=s) for s in range(8 * max_processes)]
-    batch = {}
-    for procs in range(1, max_processes + 1):  # worker pools of each size, start-up included
-        start = time.perf_counter()
-        run_many(jobs, procs, progress=False, in_process=False)
-        batch[procs] = time.perf_counter() - start
+    pools = {  # worker pools of each size, start-up included
+        procs: partial(run_many, jobs, procs, progress=False, in_process=False)
+        for procs in range(1, max_processes + 1)
+    }
+    batch = _best_interleaved(pools, batch_repeats)
+    results["batch_repeats"] = batch_repeats
     results["batch_runs"] = len(jobs)
     results["batch_s"] = batch
     results["batch_speedup"] = {p: batch[1] / s for p, s in batch.items()}
@@ -143,6 +149,7 @@ def bench_table(r: dict[str, Any]) -> str:
         )
     head = (
         f"{r['scenario']}: {sim:g} s simulated, {r['physics_steps']} physics steps, "
-        f"wall time best of {r['repeats']} interleaved rounds (batch: once)"
+        f"wall time best of {r['repeats']} interleaved rounds "
+        f"(batch: of {r['batch_repeats']})"
     )
     return head + "\n" + table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)
