@@ -538,8 +538,9 @@ class RunRecorder:
     :meth:`finish` sends the samples (the series first: most of the bytes, encoded while the 3D
     frames are built), then the blueprint and the metrics document.
 
-    The samples are not sent while the run goes on: measured on 2 cores, sending them in 2.5, 5 or
-    10 s pieces is no faster, as Rerun's encoding then competes with the simulation.
+    The samples are not sent while the run goes on: measured on 2 cores, sending them in 2.5, 5,
+    10 or 15 s pieces is no faster. The Python that builds a piece costs the same during the run
+    as after it (Rerun's threads on the other core do not slow the loop, measured).
 
     The data goes to a temporary file next to ``path`` that replaces ``path`` only in
     :meth:`finish`, so an existing recording is never left half-written: :meth:`abort`, or an
@@ -605,8 +606,8 @@ class RunRecorder:
 
 def move_into_place(tmp: Path, path: Path) -> None:
     """Rename the finished file ``tmp`` to ``path``. An old file at ``path`` is renamed aside
-    first and removed last: if the process dies in between it is still there, and if the move
-    fails it is put back.
+    first (to ``tmp`` + ``.old``) and removed last: if the process dies in between it is still
+    there, and if the move fails it is put back.
 
     Not ``os.replace``: ext4 writes a file renamed over another out to disk at once
     (``auto_da_alloc``), 3 ms for a 4 MB recording. Nothing here waits for the disk (no fsync,
