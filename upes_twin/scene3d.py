@@ -636,7 +636,15 @@ def _arc_cylinder(p0, p1, p2, c, a):
 
 
 @kernel
-def _arc_cylinder_points(p0, turned, p1, p2, c, a, out):  # pragma: no cover - compiled
+def _arc_cylinder_points(
+    p0: np.ndarray,
+    turned: bool,
+    p1: np.ndarray,
+    p2: np.ndarray,
+    c: np.ndarray,
+    a: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """Fill ``out`` (nf, K, 3) with :func:`_arc_cylinder`'s points; ``turned``: use ``p0``.
 
     Compiled, in scalars: one pass over every frame's arc instead of some thirty NumPy passes.
