@@ -465,25 +465,6 @@ def test_save_keeps_old_file_on_failure(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
 
 
-def test_move_into_place_replaces_or_keeps_the_old_file(tmp_path):
-    """The finished file replaces the old one with nothing left beside it; if the move fails the
-    old file is back where it was."""
-    path, tmp = tmp_path / "run.rrd", tmp_path / ".run.rrd.1.tmp"
-    path.write_bytes(b"old")
-    tmp.write_bytes(b"new")
-    recording.move_into_place(tmp, path)
-    assert path.read_bytes() == b"new"
-    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
-    with pytest.raises(FileNotFoundError):  # no finished file to move
-        recording.move_into_place(tmp, path)
-    assert path.read_bytes() == b"new"
-    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
-    fresh = tmp_path / "fresh.rrd"
-    tmp.write_bytes(b"first")
-    recording.move_into_place(tmp, fresh)
-    assert fresh.read_bytes() == b"first"
-
-
 def test_replay_without_display_prints_guidance(saved, monkeypatch, capsys):
     _, path = saved
     monkeypatch.delenv("DISPLAY", raising=False)

@@ -16,6 +16,7 @@ from typing import Any
 from tqdm import tqdm
 
 from upes_twin.errors import ConfigError
+from upes_twin.files import atomic_write
 
 
 @dataclass(frozen=True)
@@ -146,14 +147,6 @@ def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
                 }
             )
     return rows
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write a file via a temporary sibling and a rename: an existing file is never half-written."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def write_summary(outcomes: Sequence[Outcome], out_dir: Path) -> tuple[Path, Path]:

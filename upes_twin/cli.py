@@ -27,7 +27,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _json_out(path: str | None, data: Any) -> None:
     if path:
-        from upes_twin.batch import atomic_write
+        from upes_twin.files import atomic_write
 
         atomic_write(Path(path), json.dumps(data, indent=2) + "\n")
         print(f"wrote {path}")
@@ -76,7 +76,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
     text = to_toml(load_params(args.params))
     if args.out:
-        from upes_twin.batch import atomic_write
+        from upes_twin.files import atomic_write
 
         atomic_write(Path(args.out), text)
         print(f"wrote {args.out}")
@@ -242,7 +242,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     print(reproduction_tables(report))
     _json_out(args.json, report)
     if out_dir:
-        from upes_twin.batch import atomic_write
+        from upes_twin.files import atomic_write
 
         atomic_write(out_dir / "report.json", json.dumps(report, indent=2) + "\n")
         atomic_write(out_dir / "report.txt", reproduction_tables(report) + "\n")

@@ -47,6 +47,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from upes_twin.errors import ConfigError
+from upes_twin.files import move_into_place
 from upes_twin.joints import JOINTS
 from upes_twin.scenario import Scenario
 from upes_twin.scene3d import (
@@ -602,28 +603,6 @@ class RunRecorder:
         """Stop recording and remove the temporary file; ``path`` is left as it was."""
         self._rec.disconnect()
         self._tmp.unlink(missing_ok=True)
-
-
-def move_into_place(tmp: Path, path: Path) -> None:
-    """Rename the finished file ``tmp`` to ``path``. An old file at ``path`` is renamed aside
-    first (to ``tmp`` + ``.old``) and removed last: if the process dies in between it is still
-    there, and if the move fails it is put back.
-
-    Not ``os.replace``: ext4 writes a file renamed over another out to disk at once
-    (``auto_da_alloc``), 3 ms for a 4 MB recording. Nothing here waits for the disk (no fsync,
-    as before): the kernel writes the file out in its own time.
-    """
-    if not path.is_file():  # nothing to keep (or a directory: os.replace says why it fails)
-        os.replace(tmp, path)
-        return
-    old = tmp.with_name(tmp.name + ".old")
-    path.rename(old)
-    try:
-        tmp.rename(path)
-    except BaseException:
-        old.rename(path)
-        raise
-    old.unlink()
 
 
 def run_recorded(
