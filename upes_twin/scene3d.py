@@ -428,32 +428,26 @@ class SceneLogger:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         mujoco.mj_kinematics(m, d)
-        paths, pos, quat = [], [], []
-        for b in range(1, m.nbody):
-            w = int(m.body_weldid[b])
-            if w == b:
-                continue  # a moving root: its pose is a column
-            p, q = d.xpos[b], d.xquat[b]
-            if w != 0:  # pose relative to the moving root it is welded to
-                inv = d.xquat[w] * np.array([1.0, -1.0, -1.0, -1.0])
-                p = _rotate(inv[None], p - d.xpos[w])[0]
-                q = quat_mul(inv, q)
-            paths.append(self._body_path[b])
-            pos.append(p)
-            quat.append(q)
-        for geom in self.geoms:
-            g = geom.gid
-            if geom.local:
-                paths.append(geom.path)
-                pos.append(m.geom_pos[g])
-                quat.append(m.geom_quat[g])
-            elif not geom.moving:
-                paths.append(geom.path)
-                pos.append(d.geom_xpos[g])
-                quat.append(quat_mul(d.xquat[m.geom_bodyid[g]], m.geom_quat[g]))
+        # Bodies not moving on their own: world poses, or poses relative to the moving root
+        # they are welded to.
+        body = np.array([b for b in range(1, m.nbody) if m.body_weldid[b] != b], dtype=int)
+        root = m.body_weldid[body]
+        pos, quat = d.xpos[body].copy(), d.xquat[body].copy()
+        welded = root != 0
+        inv = d.xquat[root[welded]] * np.array([1.0, -1.0, -1.0, -1.0])
+        pos[welded] = _rotate(inv, pos[welded] - d.xpos[root[welded]])
+        quat[welded] = quat_mul(inv, quat[welded])
+        # Geoms in their body's frame, or (fixed ones) with their world pose.
+        local = [g for g in self.geoms if g.local]
+        fixed = [g for g in self.geoms if not g.local and not g.moving]
+        lid, fid = [g.gid for g in local], [g.gid for g in fixed]
+        paths = [self._body_path[b] for b in body] + [g.path for g in local + fixed]
+        pos = np.concatenate([pos, m.geom_pos[lid], d.geom_xpos[fid]])
+        fixed_quat = quat_mul(d.xquat[m.geom_bodyid[fid]], m.geom_quat[fid]).reshape(-1, 4)
+        quat = np.concatenate([quat, m.geom_quat[lid], fixed_quat])
         cols = archetype_columns(self.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP)
         if paths:
-            poses = rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(np.array(quat)))
+            poses = rr.Transform3D.columns(translation=pos, quaternion=wxyz_to_xyzw(quat))
             cols += split_columns(paths, poses)
         cols += self._geom_columns()
         if self.cables:
