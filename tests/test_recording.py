@@ -158,22 +158,20 @@ def test_entity_paths_and_sample_counts(saved):
     res, path = saved
     entities = _entities(path)
     n = len(res.t)
+    j = len(res.driven)
+    widths = {"/plots/pressure": j, "/plots/contraction": j, "/plots/angle": 2 * j}
     for joint in res.driven:
-        widths = {
-            "force": 3,
-            "error": 1,
-            "voltage": 1,
-            "pressure": 1,
-            "contraction": 1,
-            "angle": 2,
-            "controller": len(res.signal_names[joint]),
+        widths |= {
+            recording.plot_path(joint, "force"): 3,
+            recording.plot_path(joint, "error"): 1,
+            recording.plot_path(joint, "voltage"): 1,
+            recording.plot_path(joint, "controller"): len(res.signal_names[joint]),
         }
-        for plot, k in widths.items():
-            p = recording.plot_path(joint, plot)
-            assert p in entities, p
-            t, v = recording.read_series(path, p)
-            assert v.shape == ((n,) if k == 1 else (n, k)), p
-            assert_allclose(t, res.t, rtol=0, atol=1e-9)
+    assert sorted(widths) == sorted(p for p in entities if p.startswith("/plots/"))
+    for p, k in widths.items():
+        t, v = recording.read_series(path, p)
+        assert v.shape == ((n,) if k == 1 else (n, k)), p
+        assert_allclose(t, res.t, rtol=0, atol=1e-9)
     for p in ("/info/scenario", "/info/params", "/info/metrics"):
         assert p in entities and all(c.is_static for c in entities[p])
 
@@ -187,6 +185,23 @@ def test_measured_force_exact(saved):
         assert_array_equal(v, y[:, JOINTS.index(joint)])
         _, e = recording.read_series(path, recording.plot_path(joint, "error"))
         assert_array_equal(e, res.desired[:, JOINTS.index(joint), 0] - y[:, JOINTS.index(joint)])
+
+
+def test_every_joint_plots_pick_a_joint_by_name(saved):
+    """The plots of every driven joint hold each joint's values to the last digit, picked by the
+    joint's name (its encoder angle by ``"<joint> encoder"``)."""
+    res, path = saved
+    for joint in res.driven:
+        j = JOINTS.index(joint)
+        _, p = recording.read_series(path, "/plots/pressure", joint)
+        assert_array_equal(p, res.series("pressure_bar")[:, j])
+        _, c = recording.read_series(path, "/plots/contraction", joint)
+        assert_array_equal(c, res.series("contraction")[:, j])
+        _, a = recording.read_series(path, "/plots/angle", f"{joint} encoder")
+        assert_array_equal(a, np.degrees(res.series("measured_angle_rad")[:, j]))
+    allowed = ", ".join(res.driven)
+    with pytest.raises(ConfigError, match=f"no series 'left_knee' \\(allowed: {allowed}\\)"):
+        recording.read_series(path, "/plots/pressure", "left_knee")
 
 
 def test_info_documents(saved):
@@ -242,8 +257,8 @@ def test_blueprint_rows():
 
 
 def test_blueprint_shows_every_plot_once(saved):
-    """Every plot entity of a recording is in exactly one view: its own (its origin, with the
-    default contents ``$origin/**``) or a plot of every driven joint (contents listed)."""
+    """Every plot entity of a recording is in exactly one view, its own (its origin, with the
+    default contents ``$origin/**``)."""
     res, path = saved
     recorded = sorted(p for p in _entities(path) if p.startswith("/plots/"))
     shown = []
@@ -252,7 +267,7 @@ def test_blueprint_shows_every_plot_once(saved):
             contents = view.contents
             shown += [str(view.origin)] if contents == "$origin/**" else list(contents)
     assert sorted(shown) == recorded
-    assert len(recorded) == 7 * len(res.driven)
+    assert len(recorded) == 4 * len(res.driven) + 3
 
 
 def _transform_at(chunks: list, k: int) -> tuple[np.ndarray, Rotation] | None:

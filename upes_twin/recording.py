@@ -6,17 +6,19 @@ the columns of all entities in one Arrow record batch that Rerun splits into one
 ``send_chunks`` per range of samples; never one ``rr.log`` per sample. The static parts are
 logged once, one ``rec.log`` per entity (the recording's batcher thread builds their chunks).
 
-Per driven joint ``<joint>`` one entity per plot (units in each series' name); a plot of several
-series is one entity whose rows hold one scalar per series, in the order of ``PLOT_SERIES``:
+One entity per plot (units in each series' name); a plot of several series is one entity whose
+rows hold one scalar per series. Per driven joint ``<joint>``:
 
 - ``/plots/<joint>/force``: desired, measured (load cell, what the controller sees) and true
-  (cable tension) [N]: panel (a) of Figs. 8-15;
+  (cable tension) [N], in the order of ``PLOT_SERIES``: panel (a) of Figs. 8-15;
 - ``/plots/<joint>/error`` = desired - measured [N]: panel (b);
 - ``/plots/<joint>/voltage``, regulator input [V]: panel (c);
-- ``/plots/<joint>/pressure`` [bar], ``/plots/<joint>/contraction`` [-],
-  ``/plots/<joint>/angle``: true and measured (encoder) [deg];
 - ``/plots/<joint>/controller``: the controller's internal signals, in the order of its
   ``SIGNALS``.
+
+The plant of every driven joint, one series per joint (named after it) in the order of the run's
+driven joints: ``/plots/pressure`` (PMA) [bar], ``/plots/contraction`` (PMA) [-] and
+``/plots/angle``, the true and the measured (encoder) angle of each joint [deg].
 
 The device is under ``/world`` (see :mod:`upes_twin.scene3d`); ``/info/scenario``,
 ``/info/params`` and ``/info/metrics`` are static markdown documents, so a recording explains
@@ -97,8 +99,15 @@ def plot_path(joint: str, *parts: str) -> str:
     return "/".join(["/plots", joint, *parts])
 
 
-#: The series of a multi-series plot, in the order of its scalars (``read_series`` columns).
-PLOT_SERIES = {"force": ("desired", "measured", "true"), "angle": ("true", "measured")}
+#: Short names of the series of a joint's force plot, in the order of its scalars; every other
+#: series is named by its label without the unit (``"left_elbow encoder"`` of ``/plots/angle``).
+PLOT_SERIES = {"force": ("desired", "measured", "true")}
+#: The plots of every driven joint, ``/plots/<name>``, and the titles of their views.
+EVERY_JOINT_PLOTS = {
+    "pressure": "PMA pressure [bar]",
+    "contraction": "PMA contraction [-]",
+    "angle": "joint angle [deg]",
+}
 #: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled; matplotlib's tab10).
 SIGNAL_COLORS = (
     (31, 119, 180),
@@ -118,14 +127,14 @@ def _lighter(color: tuple[int, int, int]) -> tuple[int, int, int]:
     return ((r + 255) // 2, (g + 255) // 2, (b + 255) // 2)
 
 
-def _series(
-    result: RunResult, joint: str, rows: slice = slice(None)
-) -> list[tuple[str, list[np.ndarray], list[str], list[tuple[int, int, int]]]]:
-    """One driven joint's plots over samples ``rows``: (entity path, the values of each of its
-    series, their names with units, their colours). A plot of several series is one entity whose
-    rows hold one scalar per series (what Rerun draws as several lines)."""
+#: A plot: entity path, the values of each of its series, their names with units, their colours.
+Plot = tuple[str, list[np.ndarray], list[str], list[tuple[int, int, int]]]
+
+
+def _series(result: RunResult, joint: str, rows: slice = slice(None)) -> list[Plot]:
+    """One driven joint's plots over samples ``rows``. A plot of several series is one entity
+    whose rows hold one scalar per series (what Rerun draws as several lines)."""
     j = JOINTS.index(joint)
-    color = JOINT_COLORS[j]
     obs = result.observation[rows]
     desired = result.desired[rows, j, 0]
     measured = obs[:, _ROW["measured_force_N"], j]
@@ -148,27 +157,6 @@ def _series(
             ["regulator voltage [V]"],
             [COLORS["voltage"]],
         ),
-        (
-            plot_path(joint, "pressure"),
-            [obs[:, _ROW["pressure_bar"], j]],
-            [f"{joint} PMA pressure [bar]"],
-            [color],
-        ),
-        (
-            plot_path(joint, "contraction"),
-            [obs[:, _ROW["contraction"], j]],
-            [f"{joint} PMA contraction [-]"],
-            [color],
-        ),
-        (
-            plot_path(joint, "angle"),
-            [
-                np.degrees(obs[:, _ROW["joint_angle_rad"], j]),
-                np.degrees(obs[:, _ROW["measured_angle_rad"], j]),
-            ],
-            [f"{joint} joint angle [deg]", f"{joint} encoder angle [deg]"],
-            [color, _lighter(color)],
-        ),
     ]
     names = list(result.signal_names.get(joint, ()))
     sig = result.signals.get(joint)
@@ -183,6 +171,43 @@ def _series(
             )
         )
     return out
+
+
+def _every_joint_series(result: RunResult, rows: slice = slice(None)) -> list[Plot]:
+    """The plots of every driven joint over samples ``rows``: a series per joint, named after it,
+    in its colour (its encoder angle lighter)."""
+    if not result.driven:
+        return []
+    obs = result.observation[rows]
+    joints = [(name, JOINTS.index(name)) for name in result.driven]
+    colors = [JOINT_COLORS[j] for _, j in joints]
+    true, encoder = _ROW["joint_angle_rad"], _ROW["measured_angle_rad"]
+    return [
+        (
+            "/plots/pressure",
+            [obs[:, _ROW["pressure_bar"], j] for _, j in joints],
+            [f"{name} [bar]" for name, _ in joints],
+            colors,
+        ),
+        (
+            "/plots/contraction",
+            [obs[:, _ROW["contraction"], j] for _, j in joints],
+            [f"{name} [-]" for name, _ in joints],
+            colors,
+        ),
+        (
+            "/plots/angle",
+            [np.degrees(obs[:, row, j]) for _, j in joints for row in (true, encoder)],
+            [label for name, _ in joints for label in (f"{name} [deg]", f"{name} encoder [deg]")],
+            [shade for c in colors for shade in (c, _lighter(c))],
+        ),
+    ]
+
+
+def _plots(result: RunResult, rows: slice = slice(None)) -> list[Plot]:
+    """Every plot of a run over samples ``rows``: each driven joint's, then every joint's."""
+    own = [plot for joint in result.driven for plot in _series(result, joint, rows)]
+    return own + _every_joint_series(result, rows)
 
 
 # -- blueprint ---------------------------------------------------------------------------------
@@ -205,15 +230,11 @@ def blueprint(driven: list[str]) -> rrb.Blueprint:
         for joint in driven
     ]
 
-    def every_joint(plot: str, name: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(
-            origin="/plots", contents=[plot_path(joint, plot) for joint in driven], name=name
-        )
-
     plant = rrb.Vertical(
-        every_joint("pressure", "PMA pressure [bar]"),
-        every_joint("contraction", "PMA contraction [-]"),
-        every_joint("angle", "joint angle [deg]"),
+        *(
+            rrb.TimeSeriesView(origin=f"/plots/{plot}", name=title)
+            for plot, title in EVERY_JOINT_PLOTS.items()
+        ),
         name="PMAs and joints",
     )
     controllers = [
@@ -411,7 +432,7 @@ def _scene(result: RunResult, model: Any) -> SceneLogger:
 def _style_columns(result: RunResult) -> list[EntityColumn]:
     """Every plot's series names and colours: one static row per plot entity (one
     ``SeriesLines.columns`` call for all of them)."""
-    plots = [p for joint in result.driven for p in _series(result, joint, slice(0, 0))]
+    plots = _plots(result, slice(0, 0))
     if not plots:
         return []
     paths = [path for path, _, _, _ in plots]
@@ -478,8 +499,7 @@ def log_chunk(
         return
     cols = [
         (path, _SCALARS, _scalar_rows(values, k1 - k0))
-        for joint in result.driven
-        for path, values, _, _ in _series(result, joint, slice(k0, k1))
+        for path, values, _, _ in _plots(result, slice(k0, k1))
     ]
     rr.send_chunks(
         make_chunks(cols, rr.TimeColumn(TIMELINE, duration=result.t[k0:k1])), recording=rec
@@ -682,27 +702,42 @@ def verify_rrd(path: str | Path) -> None:
     raise ConfigError(f"{path}: invalid recording: {reason}")
 
 
+def _series_keys(reader: rr.chunk.RrdReader, entity: str) -> tuple[str, ...]:
+    """The names ``read_series`` picks a plot's series by: ``PLOT_SERIES``, else the recorded
+    labels without their units."""
+    short = PLOT_SERIES.get(entity.rstrip("/").rsplit("/", 1)[-1])
+    if short:
+        return short
+    for chunk in reader.stream().filter(
+        content=entity, is_static=True, components="SeriesLines:names"
+    ):
+        labels = chunk.to_record_batch().column("SeriesLines:names")[0].as_py() or []
+        return tuple(label.rsplit(" [", 1)[0] for label in labels)
+    return ()
+
+
 def read_series(
     path: str | Path, entity: str, series: str | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Times [s] and values of a plot in a recording: (n,) and (n,), or (n, k) for a plot of k
-    series; ``series`` (e.g. ``"measured"`` of a ``force`` plot, see ``PLOT_SERIES``) picks one.
+    series; ``series`` picks one: a short name of ``PLOT_SERIES`` (``"measured"`` of a ``force``
+    plot) or a series' label without its unit (``"left_elbow encoder"`` of ``/plots/angle``).
     """
-    column = None
-    if series is not None:
-        names = PLOT_SERIES.get(entity.rstrip("/").rsplit("/", 1)[-1], ())
-        if series not in names:
-            raise ConfigError(
-                f"{entity}: no series {series!r} (allowed: {', '.join(names) or 'none'})"
-            )
-        column = names.index(series)
     try:
         reader = rr.chunk.RrdReader(path)
+        keys = _series_keys(reader, entity) if series is not None else ()
         chunks = list(
             reader.stream().filter(content=entity, is_static=False, components="Scalars:scalars")
         )
     except (RuntimeError, OSError, ValueError) as err:
         raise ConfigError(f"{path}: cannot read: {err}") from None
+    column = None
+    if series is not None:
+        if series not in keys:
+            raise ConfigError(
+                f"{entity}: no series {series!r} (allowed: {', '.join(keys) or 'none'})"
+            )
+        column = keys.index(series)
     times, values = [], []
     for chunk in chunks:
         rb = chunk.to_record_batch()
@@ -721,9 +756,10 @@ def read_series(
     t = np.concatenate(times)
     v = np.concatenate(values)
     if column is not None:
-        if v.ndim != 2 or v.shape[1] <= column:
+        if v.ndim == 2 and column < v.shape[1]:
+            v = v[:, column]
+        elif not (v.ndim == 1 and column == 0):
             raise ConfigError(f"{path}: {entity}: no column for series {series!r}")
-        v = v[:, column]
     order = np.argsort(t, kind="stable")
     return t[order] / 1e9, v[order]
 
