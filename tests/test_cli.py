@@ -203,6 +203,7 @@ def test_bench_reports_every_ratio(tmp_path):
         assert key in data
     assert data["twin_s"] > 0 and data["batch_speedup"]["1"] == 1.0
     assert "<= 2x bare" in proc.stdout
+    assert set(data["machine_load"]) == {"single_process", "batch"}
 
 
 def test_params_writes_a_file_that_loads_back(tmp_path):

@@ -14,6 +14,10 @@ Compared on the same compiled model and the same simulated time (the bilateral s
 
 Each figure is the best of several rounds (the least disturbed by the machine), each round
 running every measure of its group in turn: the four single-process ones, the worker pools.
+Beside them, what else the machine did meanwhile (Linux): the CPU used by other processes and
+stolen by the hypervisor, in cores. The recording needs the second core (Rerun encodes,
+compresses and writes on its own threads), the 2-process pool both: a busy machine inflates those
+ratios, and the table says so.
 """
 
 from __future__ import annotations
@@ -35,6 +39,36 @@ from upes_twin.simulation import run
 from upes_twin.twin import Twin
 
 BENCH_SCENARIO = "bilateral_260"
+#: Cores of other work (other processes' CPU plus stolen time) above which the table warns that
+#: the ratios may be inflated: a tenth of the second core the recording and the pool rely on.
+BUSY_MACHINE_CORES = 0.1
+
+
+def _cpu_seconds() -> tuple[float, float, float] | None:
+    """CPU time so far [s]: every CPU's busy time, the time stolen by the hypervisor, and this
+    process's with its finished children's; None without ``/proc/stat`` (not Linux)."""
+    try:
+        with open("/proc/stat") as f:
+            ticks = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = ticks
+    hz = os.sysconf("SC_CLK_TCK")
+    own = os.times()
+    mine = own.user + own.system + own.children_user + own.children_system
+    return (user + nice + system + irq + softirq) / hz, steal / hz, mine
+
+
+def _machine_load(measure: Callable[[], Any]) -> tuple[Any, dict[str, float] | None]:
+    """``measure()`` and, over it, the cores of CPU other processes used and the hypervisor
+    stole (CPU seconds per wall second)."""
+    before, start = _cpu_seconds(), time.perf_counter()
+    out = measure()
+    after, wall = _cpu_seconds(), time.perf_counter() - start
+    if before is None or after is None:
+        return out, None
+    busy, stolen, mine = (b - a for a, b in zip(before, after, strict=True))
+    return out, {"other_cores": max(0.0, busy - mine) / wall, "stolen_cores": stolen / wall}
 
 
 def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
@@ -82,15 +116,13 @@ def bench(
 
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"  # rewritten by each repeat, as a repeated --save would be
-        best = _best_interleaved(
-            {
-                "bare_loop_s": bare_loop,
-                "bare_nstep_s": bare_nstep,
-                "twin_s": lambda: run(scn, path),
-                "twin_rrd_s": lambda: run_recorded(scn, path, rrd),
-            },
-            repeats,
-        )
+        fns = {
+            "bare_loop_s": bare_loop,
+            "bare_nstep_s": bare_nstep,
+            "twin_s": lambda: run(scn, path),
+            "twin_rrd_s": lambda: run_recorded(scn, path, rrd),
+        }
+        best, single_load = _machine_load(lambda: _best_interleaved(fns, repeats))
     results.update(best)
     results["twin_over_bare_loop"] = results["twin_s"] / results["bare_loop_s"]
     results["twin_over_bare_nstep"] = results["twin_s"] / results["bare_nstep_s"]
@@ -102,11 +134,12 @@ def bench(
         procs: partial(run_many, jobs, procs, progress=False, in_process=False)
         for procs in range(1, max_processes + 1)
     }
-    batch = _best_interleaved(pools, batch_repeats)
+    batch, batch_load = _machine_load(lambda: _best_interleaved(pools, batch_repeats))
     results["batch_repeats"] = batch_repeats
     results["batch_runs"] = len(jobs)
     results["batch_s"] = batch
     results["batch_speedup"] = {p: batch[1] / s for p, s in batch.items()}
+    results["machine_load"] = {"single_process": single_load, "batch": batch_load}
     return results
 
 
@@ -152,4 +185,14 @@ def bench_table(r: dict[str, Any]) -> str:
         f"wall time best of {r['repeats']} interleaved rounds "
         f"(batch: of {r['batch_repeats']})"
     )
-    return head + "\n" + table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)
+    lines = [head, table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)]
+    for group, load in r["machine_load"].items():
+        if load is None:
+            continue
+        lines.append(
+            f"{group.replace('_', '-')} rounds: other processes used {load['other_cores']:.2f} "
+            f"cores, the hypervisor stole {load['stolen_cores']:.2f}"
+        )
+        if load["other_cores"] + load["stolen_cores"] > BUSY_MACHINE_CORES:
+            lines.append("  a busy machine: the ratios above may be inflated; run it again")
+    return "\n".join(lines)
