@@ -87,7 +87,7 @@ def bench(
     duration_s: float = 20.0,
     max_processes: int | None = None,
     repeats: int = 5,
-    batch_repeats: int = 3,
+    batch_repeats: int = 5,
 ) -> dict[str, Any]:
     """Measure the costs above; seconds of wall time per run and their ratios. ``repeats`` and
     ``batch_repeats``: interleaved rounds of the single-process and of the batch measures."""
