@@ -189,7 +189,8 @@ def test_measured_force_exact(saved):
 
 def test_every_joint_plots_pick_a_joint_by_name(saved):
     """The plots of every driven joint hold each joint's values to the last digit, picked by the
-    joint's name (its encoder angle by ``"<joint> encoder"``)."""
+    joint's name (its encoder angle by ``"<joint> encoder"``); a controller's signal is picked by
+    its name too."""
     res, path = saved
     for joint in res.driven:
         j = JOINTS.index(joint)
@@ -199,6 +200,8 @@ def test_every_joint_plots_pick_a_joint_by_name(saved):
         assert_array_equal(c, res.series("contraction")[:, j])
         _, a = recording.read_series(path, "/plots/angle", f"{joint} encoder")
         assert_array_equal(a, np.degrees(res.series("measured_angle_rad")[:, j]))
+        _, proxy = recording.read_series(path, recording.plot_path(joint, "controller"), "proxy")
+        assert_array_equal(proxy, res.signals[joint][:, res.signal_names[joint].index("proxy")])
     allowed = ", ".join(res.driven)
     with pytest.raises(ConfigError, match=f"no series 'left_knee' \\(allowed: {allowed}\\)"):
         recording.read_series(path, "/plots/pressure", "left_knee")
