@@ -70,17 +70,28 @@ WORLD = "/world"
 WEB_VIEWER_PORT = 9090
 #: Port of the gRPC server the web viewer reads the recording from (rerun's default).
 GRPC_PORT = 9876
+#: The first eight colours (RGB) of matplotlib's tab10 palette, the plots' colours.
+TAB10 = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+)
 #: Series colours (RGB): desired, measured, true force; error; voltage.
 COLORS = {
     "desired": (40, 40, 40),
-    "measured": (31, 119, 180),
-    "true": (255, 127, 14),
-    "error": (214, 39, 40),
-    "voltage": (44, 160, 44),
+    "measured": TAB10[0],
+    "true": TAB10[1],
+    "error": TAB10[3],
+    "voltage": TAB10[2],
 }
 #: Colour of each joint (in the order of JOINTS) in the plots that show every driven joint
-#: (pressure, contraction, angle); its encoder angle is drawn lighter. Matplotlib's tab10.
-JOINT_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40))
+#: (pressure, contraction, angle); its encoder angle is drawn lighter.
+JOINT_COLORS = TAB10[:4]
 
 _ROW = {name: i for i, name in enumerate(OBSERVATION)}
 
@@ -95,7 +106,7 @@ _SCALARS = next(iter(rr.Scalars.columns(scalars=[0.0]))).descriptor
 
 
 def plot_path(joint: str, *parts: str) -> str:
-    """Entity path of a joint's series, e.g. ``plot_path("left_elbow", "force", "desired")``."""
+    """Entity path of a joint's plot, e.g. ``plot_path("left_elbow", "force")``."""
     return "/".join(["/plots", joint, *parts])
 
 
@@ -108,17 +119,8 @@ EVERY_JOINT_PLOTS = {
     "contraction": "PMA contraction [-]",
     "angle": "joint angle [deg]",
 }
-#: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled; matplotlib's tab10).
-SIGNAL_COLORS = (
-    (31, 119, 180),
-    (255, 127, 14),
-    (44, 160, 44),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-    (127, 127, 127),
-)
+#: Colours of a controller's signals, in the order of its ``SIGNALS`` (cycled).
+SIGNAL_COLORS = TAB10
 
 
 def _lighter(color: tuple[int, int, int]) -> tuple[int, int, int]:
