@@ -4,7 +4,7 @@
 
 clamped to [0, 10] V. With a perfect observer the error obeys ë + 2ωc ė + ωc² e = 0: a double pole
 at -ωc (Gao's bandwidth parameterisation of the controller). The observer is the same exact-ZOH
-LESO as IPSMC-LESO (see ``controllers.leso``), fed the voltage actually applied.
+LESO as IPSMC-LESO (see ``upes_twin_controllers.leso``), fed the voltage actually applied.
 
 Default ωc: 16 rad/s for the shoulder and 30 rad/s for the elbow, i.e. about sqrt(kp) of Table 3's
 IPSMC-LESO coupling (sqrt(270) = 16.4, sqrt(900) = 30), so the two controllers have comparable
@@ -22,8 +22,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 from pydantic import Field
-
-from controllers.leso import (
+from upes_twin_controllers.leso import (
     B0_FIELD,
     BETA1_FIELD,
     BETA2_FIELD,
@@ -35,7 +34,8 @@ from controllers.leso import (
     describe_poles,
     observer_gains,
 )
-from upes_twin.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
+
+from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 
 
 class Adrc:

@@ -52,8 +52,7 @@ import math
 from typing import ClassVar
 
 from pydantic import Field
-
-from controllers.leso import (
+from upes_twin_controllers.leso import (
     B0_FIELD,
     BETA1_FIELD,
     BETA2_FIELD,
@@ -65,7 +64,8 @@ from controllers.leso import (
     describe_poles,
     observer_gains,
 )
-from upes_twin.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
+
+from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 
 
 class IpsmcLeso:

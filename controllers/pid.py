@@ -42,7 +42,7 @@ from typing import ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from upes_twin.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
+from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 
 SECONDS_PER_MINUTE = 60.0
 

@@ -35,7 +35,8 @@ One change from Kikuuwe: his bound is symmetric, |f| ≤ F, for a bidirectional 
 only takes 0-10 V, so the bound here is the regulator's range [0, F_max]: the proxy sees the same
 limit as the actuator and the integral a cannot charge beyond it.
 
-Defaults: Table 7's PID read in the LabVIEW convention (``controllers.pid``): K = Kc, L = Kc/Ti,
+Defaults: Table 7's PID read in the LabVIEW convention (``upes_twin_controllers.pid``):
+K = Kc, L = Kc/Ti,
 B = Kc Td with Ti, Td converted from minutes (shoulder K = 0.0123, L = 0.108, B = 7.4e-5; elbow
 K = 0.0104, L = 0.0867, B = 6.2e-4); F_max = 10 V (the regulator's range); H = 0.5 s, chosen on
 the nominal test plant (not from a source). While f is unsaturated PSMC is Table 7's PID, whose
@@ -51,9 +52,9 @@ from __future__ import annotations
 from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field
+from upes_twin_controllers.pid import TABLE7, labview_to_parallel
 
-from controllers.pid import TABLE7, labview_to_parallel
-from upes_twin.controller import VOLTAGE_MAX_V
+from upes_twin.control.controller import VOLTAGE_MAX_V
 
 #: Time constant of the proxy's return along the sliding surface [s] (default, not from a source).
 H_DEFAULT_S = 0.5

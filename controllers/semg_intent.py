@@ -43,8 +43,8 @@ import scipy.signal
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from upes_twin.control.intent import GESTURES, GestureScript
 from upes_twin.errors import ConfigError
-from upes_twin.intent import GESTURES, GestureScript
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 FArray = NDArray[np.float64]

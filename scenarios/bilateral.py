@@ -4,7 +4,7 @@
 python scenarios/bilateral.py --save bilateral.rrd
 """
 
-from upes_twin.script import parser, run_script
+from upes_twin.cli.script import parser, run_script
 
 
 def main() -> int:

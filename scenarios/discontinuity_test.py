@@ -4,7 +4,7 @@
 python scenarios/discontinuity_test.py --joint elbow --with pid --save elbow_pid.rrd
 """
 
-from upes_twin.script import parser, run_script
+from upes_twin.cli.script import parser, run_script
 
 
 def main() -> int:

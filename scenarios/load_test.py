@@ -4,7 +4,7 @@
 python scenarios/load_test.py --joint shoulder --target 260 --save shoulder_4kg.rrd
 """
 
-from upes_twin.script import parser, run_script
+from upes_twin.cli.script import parser, run_script
 
 
 def main() -> int:

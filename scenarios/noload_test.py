@@ -4,7 +4,7 @@
 python scenarios/noload_test.py --joint elbow --target 140 --save elbow_140.rrd
 """
 
-from upes_twin.script import parser, run_script
+from upes_twin.cli.script import parser, run_script
 
 
 def main() -> int:

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy.linalg import expm
 
-from upes_twin.trajectories import quintic_profile
+from upes_twin.sim.trajectories import quintic_profile
 
 REGULATOR_OMEGA_N_RAD_S = 3.5
 REGULATOR_ZETA = 0.8
@@ -38,7 +38,7 @@ Reference = Callable[[float], tuple[float, float, float]]
 def quintic(h: float, tf: float = 10.0, start: float = 0.0, t0: float = 0.0) -> Reference:
     """Eq. 38: from ``start`` to ``h`` [N] in ``tf`` [s] beginning at ``t0`` [s]; (xd, vd, ad).
 
-    The shape is ``upes_twin.trajectories.quintic_profile``, evaluated one sample at a time.
+    The shape is ``upes_twin.sim.trajectories.quintic_profile``, evaluated one sample at a time.
     """
     dh = h - start
 

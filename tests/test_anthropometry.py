@@ -4,8 +4,8 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin import anthropometry as a
-from upes_twin.anthropometry import SUBJECTS, Wearer, segments, shoulder_width_m
+from upes_twin.wearer import anthropometry as a
+from upes_twin.wearer.anthropometry import SUBJECTS, Wearer, segments, shoulder_width_m
 
 
 def test_winter_table_4_1_fractions():

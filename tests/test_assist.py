@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin.assist import (
+from upes_twin.experiments.muscle_effort import (
     PAPER_RANGE,
     AssistParams,
     AssistRule,
@@ -19,9 +19,9 @@ from upes_twin.assist import (
     simulate_lift,
 )
 from upes_twin.joints import JOINTS
-from upes_twin.model import PULLEY_RADIUS_M
-from upes_twin.muscles import RECORDED
-from upes_twin.wearer import LiftParams
+from upes_twin.plant.model import PULLEY_RADIUS_M
+from upes_twin.wearer.lift import LiftParams
+from upes_twin.wearer.muscles import RECORDED
 
 SHORT = LiftParams(rest_s=0.2, raise_s=1.0, hold_s=1.0, lower_s=1.0)
 FAST = AssistParams(

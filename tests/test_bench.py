@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from upes_twin import bench
+from upes_twin.sim import bench
 
 BURN = "import time\nt = time.perf_counter()\nwhile time.perf_counter() - t < 5: pass"
 

@@ -9,7 +9,7 @@ import pytest
 
 def cli(*args, cwd=None):
     return subprocess.run(
-        [sys.executable, "-m", "upes_twin.cli", *args],
+        [sys.executable, "-m", "upes_twin.cli.main", *args],
         capture_output=True,
         text=True,
         cwd=cwd,
@@ -123,7 +123,7 @@ def test_stdout_streams_a_valid_recording_and_keeps_text_off_stdout(tmp_path):
         [
             sys.executable,
             "-m",
-            "upes_twin.cli",
+            "upes_twin.cli.main",
             "run",
             "noload_elbow_140",
             "--duration",
@@ -137,7 +137,7 @@ def test_stdout_streams_a_valid_recording_and_keeps_text_off_stdout(tmp_path):
     assert b"RMSE" in proc.stderr  # the table went to stderr
     rrd = tmp_path / "live.rrd"
     rrd.write_bytes(proc.stdout)
-    from upes_twin.recording import read_series, verify_rrd
+    from upes_twin.viewer.recording import read_series, verify_rrd
 
     verify_rrd(rrd)
     t, _ = read_series(rrd, "/plots/left_elbow/force", "measured")
@@ -151,7 +151,7 @@ def test_recording_does_not_change_the_simulation(tmp_path):
     assert cli(*base, "--headless", "--json", str(plain)).returncode == 0
     assert cli(*base, "--save", str(tmp_path / "r.rrd"), "--json", str(saved)).returncode == 0
     proc = subprocess.run(
-        [sys.executable, "-m", "upes_twin.cli", *base, "--stdout", "--json", str(live)],
+        [sys.executable, "-m", "upes_twin.cli.main", *base, "--stdout", "--json", str(live)],
         capture_output=True,
         timeout=600,
     )
@@ -170,7 +170,7 @@ def test_recording_does_not_change_the_simulation(tmp_path):
 def test_scenario_scripts_take_rerun_flags(tmp_path, script, flags, joint):
     from pathlib import Path
 
-    from upes_twin.recording import read_series
+    from upes_twin.viewer.recording import read_series
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / script
     rrd = tmp_path / "s.rrd"

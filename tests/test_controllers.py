@@ -1,7 +1,7 @@
 """The controller contract, checked for every registered controller, and the plugin mechanism.
 
-Parametrized over ``upes_twin.controller.available()``, so a new plugin is checked without new
-test code. The fixture ``third_party_plugin`` puts the test-only package in
+Parametrized over ``upes_twin.control.controller.available()``, so a new plugin is checked
+without new test code. The fixture ``third_party_plugin`` puts the test-only package in
 ``tests/third_party_plugin/`` on sys.path (registering controller ``bangbang``) and clears the
 registry cache before and after; other test modules can use it with
 ``from test_controllers import third_party_plugin  # noqa: F401``.
@@ -19,8 +19,8 @@ import pytest
 from numpy.testing import assert_array_equal
 from plant import Plant, constant, quintic, simulate
 
-import upes_twin.controller as registry
-from upes_twin.controller import (
+import upes_twin.control.controller as registry
+from upes_twin.control.controller import (
     VOLTAGE_MAX_V,
     VOLTAGE_MIN_V,
     Controller,

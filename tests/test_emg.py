@@ -5,7 +5,15 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin.emg import EmgParams, benefit, carrier, iemg, rectify, sample_times, synthesize
+from upes_twin.wearer.emg import (
+    EmgParams,
+    benefit,
+    carrier,
+    iemg,
+    rectify,
+    sample_times,
+    synthesize,
+)
 
 P = EmgParams()
 

@@ -11,9 +11,7 @@ from importlib.metadata import EntryPoint
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
-
-import upes_twin.intent as intent
-from controllers.semg_intent import (
+from upes_twin_controllers.semg_intent import (
     ADC_MAX,
     ADC_MIN,
     FEATURES,
@@ -28,15 +26,17 @@ from controllers.semg_intent import (
     format_confusion,
     window_features,
 )
-from upes_twin.errors import ConfigError
-from upes_twin.intent import (
+
+import upes_twin.control.intent as intent
+from upes_twin.control.intent import (
     GESTURE_MODES,
     GESTURES,
     GestureScript,
     IntentSource,
     ScriptedIntent,
 )
-from upes_twin.modes import PRESETS, ModeManager
+from upes_twin.control.modes import PRESETS, ModeManager
+from upes_twin.errors import ConfigError
 
 DT_S = 0.005
 #: Accuracy the recogniser must reach on the seeded test session (stated threshold).
@@ -49,8 +49,10 @@ EVENTS = [(2.0, "fist"), (6.0, "wave_in"), (10.0, "pinch"), (14.0, "wave_out"),
 def builtin_sources(monkeypatch):
     """Entry points for 'scripted' and 'semg' as pyproject.toml will declare them."""
     eps = [
-        EntryPoint("scripted", "upes_twin.intent:ScriptedIntent", intent.ENTRY_POINT_GROUP),
-        EntryPoint("semg", "controllers.semg_intent:SemgGestureIntent", intent.ENTRY_POINT_GROUP),
+        EntryPoint("scripted", "upes_twin.control.intent:ScriptedIntent", intent.ENTRY_POINT_GROUP),
+        EntryPoint(
+            "semg", "upes_twin_controllers.semg_intent:SemgGestureIntent", intent.ENTRY_POINT_GROUP
+        ),
     ]
     monkeypatch.setattr(intent, "entry_points", lambda group: [e for e in eps if e.group == group])
     intent._entry_points.cache_clear()
@@ -112,7 +114,7 @@ def test_registry_lists_and_creates_the_builtin_sources(builtin_sources):
 
 def test_registry_refuses_a_name_registered_twice(monkeypatch):
     eps = [
-        EntryPoint("scripted", "upes_twin.intent:ScriptedIntent", intent.ENTRY_POINT_GROUP),
+        EntryPoint("scripted", "upes_twin.control.intent:ScriptedIntent", intent.ENTRY_POINT_GROUP),
         EntryPoint("scripted", "other.module:Thing", intent.ENTRY_POINT_GROUP),
     ]
     monkeypatch.setattr(intent, "entry_points", lambda group: eps)

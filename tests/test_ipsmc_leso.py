@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from plant import Plant, jump, quintic, simulate
 from scipy import signal
 
-from upes_twin.controller import create
+from upes_twin.control.controller import create
 
 DT_S = 0.005
 KINDS = ("shoulder", "elbow")

@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-
-from controllers.leso import (
+from upes_twin_controllers.leso import (
     TABLE3_LESO,
     Leso,
     LesoParams,
@@ -17,7 +16,8 @@ from controllers.leso import (
     describe_poles,
     observer_gains,
 )
-from upes_twin.controller import controller_params, create
+
+from upes_twin.control.controller import controller_params, create
 from upes_twin.errors import ConfigError
 
 DT_S = 0.005

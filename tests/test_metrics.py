@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from upes_twin import metrics
+from upes_twin.sim import metrics
 
 T = np.arange(0, 20.0001, 0.005)
 

@@ -6,17 +6,17 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin.anthropometry import SUBJECTS, Wearer, segments, shoulder_width_m
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
-from upes_twin.model import (
+from upes_twin.plant.model import (
     LOADS,
-    MODEL_DIR,
     PULLEY_RADIUS_M,
     Load,
     available_scenes,
     build_model,
 )
+from upes_twin.resources import model_dir
+from upes_twin.wearer.anthropometry import SUBJECTS, Wearer, segments, shoulder_width_m
 
 G = 9.81  # standard gravity in the scenes [m/s^2]
 SCENES = available_scenes()
@@ -57,7 +57,7 @@ def test_scene_steps_one_second_without_warnings(scene, wearer):
 
 @pytest.mark.parametrize("scene", SCENES)
 def test_raw_xml_loads_and_steps_without_warnings(scene):
-    m = mujoco.MjModel.from_xml_path(str(MODEL_DIR / f"{scene}.xml"))
+    m = mujoco.MjModel.from_xml_path(str(model_dir() / f"{scene}.xml"))
     d = mujoco.MjData(m)
     mujoco.mj_step(m, d, nstep=1000)
     assert _warnings(d) == {}
@@ -68,7 +68,7 @@ def test_raw_xml_loads_and_steps_without_warnings(scene):
 
 def test_default_build_equals_xml():
     built, _ = build_model()
-    raw = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
+    raw = mujoco.MjModel.from_xml_path(str(model_dir() / "scene.xml"))
     for field in (
         "body_pos",
         "body_mass",

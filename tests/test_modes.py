@@ -5,9 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin.errors import ConfigError
-from upes_twin.joints import JOINTS
-from upes_twin.modes import (
+from upes_twin.control.modes import (
     ASSIST_MAX_N,
     PRESETS,
     ModeManager,
@@ -17,7 +15,9 @@ from upes_twin.modes import (
     preset_table,
     quintic_coefficients,
 )
-from upes_twin.trajectories import quintic_profile
+from upes_twin.errors import ConfigError
+from upes_twin.joints import JOINTS
+from upes_twin.sim.trajectories import quintic_profile
 
 DT_S = 0.005  # control sample [s]
 TOL = 1e-9

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from plant import jump, quintic, simulate
+from upes_twin_controllers.pid import Pid, labview_to_parallel
 
-from controllers.pid import Pid, labview_to_parallel
-from upes_twin.controller import create
+from upes_twin.control.controller import create
 
 DT_S = 0.005
 KINDS = ("shoulder", "elbow")

@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
 from upes_twin.joints import JOINTS
-from upes_twin.pma import (
+from upes_twin.plant.pma import (
     AreaDrift,
     ChouHannafordPma,
     DriftParams,

@@ -15,14 +15,14 @@ import rerun.blueprint as rrb
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.spatial.transform import Rotation
 
-from upes_twin import recording
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams
-from upes_twin.scenario import load_scenario
-from upes_twin.scene3d import ARC_POINTS, CABLE_ROWS_PER_CHUNK, SceneLogger, pressure_colors
-from upes_twin.simulation import RunResult
-from upes_twin.twin import OBSERVATION
+from upes_twin.plant.twin import OBSERVATION
+from upes_twin.sim.scenario import load_scenario
+from upes_twin.sim.simulation import RunResult
+from upes_twin.viewer import recording
+from upes_twin.viewer.scene3d import ARC_POINTS, CABLE_ROWS_PER_CHUNK, SceneLogger, pressure_colors
 
 DT_S = 0.005  # controller sample time [s]
 PULLEY_RADIUS_M = 0.030
@@ -507,12 +507,12 @@ def test_3d_skipped_with_warning_when_model_fails(tmp_path):
 
 
 @pytest.mark.skipif(
-    importlib.util.find_spec("upes_twin.model") is None,
-    reason="upes_twin.model not in the tree yet",
+    importlib.util.find_spec("upes_twin.plant.model") is None,
+    reason="upes_twin.plant.model not in the tree yet",
 )
 def test_real_run_recording(tmp_path):
     """A short real run of a bundled scenario: the recording holds the run's own samples."""
-    from upes_twin.simulation import run
+    from upes_twin.sim.simulation import run
 
     scn, where = load_scenario("noload_shoulder_140")
     res = run(scn.model_copy(update={"duration_s": 2.0}), where)
@@ -584,8 +584,8 @@ def test_recorder_failure_leaves_old_file(tmp_path, monkeypatch, model):
 
 
 @pytest.mark.skipif(
-    importlib.util.find_spec("upes_twin.model") is None,
-    reason="upes_twin.model not in the tree yet",
+    importlib.util.find_spec("upes_twin.plant.model") is None,
+    reason="upes_twin.plant.model not in the tree yet",
 )
 def test_run_recorded_equals_save_run_and_is_atomic(tmp_path):
     """What `upes-twin run --save` does (record while running) writes the same recording as

@@ -9,8 +9,8 @@ import pytest
 from numpy.testing import assert_allclose
 
 from upes_twin.errors import ConfigError
-from upes_twin.pma import PmaParams, make_pma
-from upes_twin.regulator import Regulator, RegulatorParams
+from upes_twin.plant.pma import PmaParams, make_pma
+from upes_twin.plant.regulator import Regulator, RegulatorParams
 
 BAR = 1e5
 DT = 1e-3  # physics step [s]

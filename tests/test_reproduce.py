@@ -11,7 +11,7 @@ import pytest
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro") / "report.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "upes_twin.cli", "reproduce", "--json", str(out), "--quiet"],
+        [sys.executable, "-m", "upes_twin.cli.main", "reproduce", "--json", str(out), "--quiet"],
         capture_output=True,
         text=True,
         timeout=1800,

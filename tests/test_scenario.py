@@ -3,7 +3,13 @@
 import pytest
 
 from upes_twin.errors import ConfigError
-from upes_twin.scenario import bundled, expand_sweep, load_scenario, parse_scenario, scenario_params
+from upes_twin.sim.scenario import (
+    bundled,
+    expand_sweep,
+    load_scenario,
+    parse_scenario,
+    scenario_params,
+)
 
 BASE = {
     "name": "t",

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from upes_twin.sensors import Encoder, EncoderParams, LoadCell, LoadCellParams
+from upes_twin.plant.sensors import Encoder, EncoderParams, LoadCell, LoadCellParams
 
 
 def _samples(cell: LoadCell, force: np.ndarray, k: int) -> np.ndarray:

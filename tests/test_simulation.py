@@ -6,8 +6,8 @@ from test_controllers import third_party_plugin  # noqa: F401  (fixture)
 
 from upes_twin.joints import JOINTS
 from upes_twin.params import with_overrides
-from upes_twin.scenario import load_scenario, parse_scenario, scenario_params
-from upes_twin.simulation import run
+from upes_twin.sim.scenario import load_scenario, parse_scenario, scenario_params
+from upes_twin.sim.simulation import run
 
 SHORT = {
     "name": "short",
@@ -119,7 +119,7 @@ def test_calibration_table_7_is_a_labview_pid():
 
 
 def test_assist_modes_switched_by_scripted_gestures_reach_the_presets_without_steps():
-    from upes_twin.modes import PRESETS
+    from upes_twin.control.modes import PRESETS
 
     scn, path = load_scenario("assist_modes_scripted")
     res = run(scn, path)

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from upes_twin import tank_demo
 from upes_twin.errors import ConfigError
+from upes_twin.experiments import tank as tank_demo
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams
-from upes_twin.pma import PmaParams, TonduLopezPma, rest_lengths_m
-from upes_twin.supply import (
+from upes_twin.plant.pma import PmaParams, TonduLopezPma, rest_lengths_m
+from upes_twin.plant.supply import (
     PA_PER_BAR,
     R_AIR_J_KG_K,
     AirSupply,
@@ -26,7 +26,7 @@ from upes_twin.supply import (
     tank_volume_for_uses,
     use_air_kg,
 )
-from upes_twin.twin import Twin
+from upes_twin.plant.twin import Twin
 
 #: Tolerance of the tank pressure after a successful lift against the ideal-gas prediction from
 #: the reference hold state, as a fraction of the predicted drop from the fill pressure. The

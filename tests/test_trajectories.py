@@ -5,7 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
-from upes_twin.trajectories import Quintic, Step, evaluate, jump_times
+from upes_twin.sim.trajectories import Quintic, Step, evaluate, jump_times
 
 T = np.arange(0, 20.0001, 0.005)
 

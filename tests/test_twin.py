@@ -7,9 +7,9 @@ from numpy.testing import assert_allclose
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams, with_overrides
-from upes_twin.pma import make_pma, rest_lengths_m
-from upes_twin.regulator import Regulator
-from upes_twin.twin import Twin
+from upes_twin.plant.pma import make_pma, rest_lengths_m
+from upes_twin.plant.regulator import Regulator
+from upes_twin.plant.twin import Twin
 
 BAR = 1e5
 

@@ -5,12 +5,17 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from upes_twin.anthropometry import SUBJECTS, segments
-from upes_twin.assist import AssistParams, build_model_without_device, cell_params, simulate_lift
+from upes_twin.experiments.muscle_effort import (
+    AssistParams,
+    build_model_without_device,
+    cell_params,
+    simulate_lift,
+)
 from upes_twin.joints import JOINTS
-from upes_twin.model import Load, build_model
-from upes_twin.muscles import RECORDED, MuscleParams, activation, muscle_activations
-from upes_twin.wearer import LiftParams, WearerController, lift_reference
+from upes_twin.plant.model import Load, build_model
+from upes_twin.wearer.anthropometry import SUBJECTS, segments
+from upes_twin.wearer.lift import LiftParams, WearerController, lift_reference
+from upes_twin.wearer.muscles import RECORDED, MuscleParams, activation, muscle_activations
 
 SHORT = LiftParams(rest_s=0.2, raise_s=1.0, hold_s=0.8, lower_s=1.0)
 G = 9.81

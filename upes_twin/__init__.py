@@ -18,17 +18,17 @@ from importlib import import_module
 from typing import Any
 
 _EXPORTS = {
-    "Twin": "upes_twin.twin",
-    "OBSERVATION": "upes_twin.twin",
+    "Twin": "upes_twin.plant.twin",
+    "OBSERVATION": "upes_twin.plant.twin",
     "TwinParams": "upes_twin.params",
     "load_params": "upes_twin.params",
     "with_overrides": "upes_twin.params",
     "JOINTS": "upes_twin.joints",
     "ConfigError": "upes_twin.errors",
-    "Scenario": "upes_twin.scenario",
-    "load_scenario": "upes_twin.scenario",
-    "RunResult": "upes_twin.simulation",
-    "run": "upes_twin.simulation",
+    "Scenario": "upes_twin.sim.scenario",
+    "load_scenario": "upes_twin.sim.scenario",
+    "RunResult": "upes_twin.sim.simulation",
+    "run": "upes_twin.sim.simulation",
 }
 __all__ = sorted(_EXPORTS)
 

@@ -6,7 +6,7 @@
     upes.xml attaches this file twice (prefix "left_" and "right_"); names here carry no side.
     Frame: x forward, y left, z up; the arm hangs along -z at joint angle 0 (rest). The hinge axis
     is (0 -1 0): a positive angle swings the arm forward and up (flexion).
-    The numbers are those of the default wearer (1.75 m, 70 kg); upes_twin.model.build_model
+    The numbers are those of the default wearer (1.75 m, 70 kg); upes_twin.plant.model.build_model
     rescales them to another wearer. README.md says where every number comes from.
   -->
   <compiler angle="radian" autolimits="true"/>

@@ -1,24 +1,8 @@
 <mujoco model="upes scene">
   <!-- The UPES on the default wearer, no load in the hands. -->
-  <include file="upes.xml"/>
-
-  <option timestep="0.001" integrator="implicitfast"/>
-
-  <statistic center="0 0 1.1" extent="1.2"/>
-
-  <visual>
-    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
-    <global azimuth="120" elevation="-15"/>
-  </visual>
-
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3"
-      width="512" height="512" mark="edge" markrgb="0.8 0.8 0.8"/>
-    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.2"/>
+    <model name="arm" file="arm.xml"/>
   </asset>
-
-  <worldbody>
-    <light name="key_light" pos="0 0 3.5" dir="0 0 -1" directional="true"/>
-    <geom name="floor" size="0 0 0.05" type="plane" material="grid"/>
-  </worldbody>
+  <include file="frame.xml"/>
+  <include file="stage.xml"/>
 </mujoco>
