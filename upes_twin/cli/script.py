@@ -25,7 +25,7 @@ def parser(description: str) -> argparse.ArgumentParser:
 
 def run_script(scenario: str, args: argparse.Namespace) -> int:
     """Run a bundled scenario as `upes-twin run` does, with the script's parsed arguments."""
-    from upes_twin.cli.main import cmd_run
+    from upes_twin.cli.run import cmd_run
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     args.scenario = scenario

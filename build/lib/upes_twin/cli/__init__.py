@@ -1,0 +1,1 @@
+"""The upes-twin command line and the scenario scripts' front end."""

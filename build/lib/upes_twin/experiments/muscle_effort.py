@@ -1,0 +1,560 @@
+"""The paper's muscle-effort experiment (Sec. 5.3, Eqs. 40-41, Table 8, Figs. 16-18) on the twin.
+
+Four subjects (Table 8) lift 0, 2, 4 and 6 kg (Fig. 16) in three conditions:
+
+- ``assisted``: the device worn and powered, each joint's IPSMC-LESO tracking an assist force;
+- ``removed``: the device taken off: a model without exo links, springs, cables and PMAs
+  (:func:`build_model_without_device`), the true "without" of Eq. 41;
+- ``unpowered``: the device worn, PMAs at 0 V: the springs and the links' weight still act.
+
+In each, the wearer's own torques make the arm follow the lift (:mod:`upes_twin.wearer.lift`), the
+torques become anterior-deltoid and biceps activations (:mod:`upes_twin.wearer.muscles`) and those a
+2048 Hz surface EMG
+(:mod:`upes_twin.wearer.emg`), processed as the paper does: rectified, iEMG of the
+whole trial (Eq. 40) averaged over the repetitions (3, as in the paper), E = 1 - I_EX / I_UNEX
+(Eq. 41) for assisted vs removed (``benefit``) and for unpowered vs removed
+(``benefit_unpowered``).
+
+**The assist target (one rule for every subject and load).** The paper does not state the force
+its controller tracked during the lifts. The twin's rule, per joint, along the lift's planned
+joint angles q_r(t): the PMA cancels the device's own static torque (torsion spring and exo-link
+weight) and carries a share ``share`` (default 1/2) of the wearer's own static torque (arm plus
+load, computed on the device-free model), capped at 260 N, the highest force the paper's
+controller is shown to track (Tables 4 and 6):
+
+    F_d(t) = clip((tau_worn(q_r(t)) - (1 - share) tau_removed(q_r(t))) / r, 0, cap),  r = 30 mm,
+
+its rate and acceleration by finite differences (the controller's feed-forward). Before the
+trial the wearer rests at the start posture for ``settle_s`` while F_d rises from 0 to its start
+value along the quintic of Eq. 38 (the device is switched on before the lift); the EMG and the
+tracking errors cover the trial only. Where the cap does not bind, the rule makes the static part
+of the wearer's torque (1 - share) times that without the device, in every posture: E then
+falls short of ``share`` only through the dynamic torques (not assisted), the force tracking and
+the EMG noise floor. Where it binds (the shoulder from 0-2 kg, the elbow from 2 kg on), E falls
+with the load: the twin's E is set by this assumed rule and the 260 N cap, not predicted.
+
+What the twin gives with the defaults (``assist_report``; 16 cells, about 15 s on 2 cores): anterior
+deltoid E about 40-49 % at 0 kg falling to 13-15 % at 6 kg, biceps 43-47 % falling to 21-23 %;
+with the cap lifted (``cap_n=1500``) both stay at 46-51 % for every load. The unpowered device
+raises the effort (E from -12 % to -255 %): its springs resist flexion with 0.74 N m preload and
+2.5 N m/rad, more than the unloaded forearm weighs about the elbow.
+
+Randomness: one ``numpy.random.SeedSequence(seed)`` is split into one child per (subject, load)
+cell; the cell's generator draws every twin seed (load-cell offsets and noise) and every EMG
+sample, so a cell's result does not depend on which worker ran it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from tqdm import tqdm
+
+from upes_twin.control import controller as registry
+from upes_twin.joints import JOINTS, SIDES, joint_kind
+from upes_twin.params import TwinParams, with_overrides
+from upes_twin.plant.model import PULLEY_RADIUS_M, Load, build_model, build_spec
+from upes_twin.plant.twin import Twin
+from upes_twin.sim.trajectories import quintic_profile
+from upes_twin.wearer.anthropometry import Wearer
+from upes_twin.wearer.emg import EmgParams, benefit, iemg, synthesize
+from upes_twin.wearer.lift import LiftParams, WearerController, WearerControlParams, lift_reference
+from upes_twin.wearer.muscles import RECORDED, MuscleParams, muscle_activations
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+Condition = Literal["assisted", "removed", "unpowered"]
+CONDITIONS: tuple[Condition, ...] = ("assisted", "removed", "unpowered")
+#: Assist benefit E of Eq. 41 reported in Sec. 5.3 over subjects and loads [-].
+PAPER_RANGE: dict[str, tuple[float, float]] = {
+    "anterior_deltoid": (0.33, 0.44),
+    "biceps_brachii": (0.30, 0.54),
+}
+#: Device geoms removed with the device (the wearer's skin, torso, floor and load stay).
+_DEVICE_GEOM_SUFFIXES = ("_pma_capsule", "_shoulder_bracket", "_pulley", "_link", "back_plate")
+#: Columns of the 4-joint arrays taken from the (shoulder, elbow) lift reference.
+_KIND_COLUMN = np.array([0 if joint_kind(j) == "shoulder" else 1 for j in JOINTS])
+
+
+class AssistRule(BaseModel):
+    """The assist force each joint's controller tracks during the lift."""
+
+    model_config = _STRICT
+    share: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="share of the wearer's own static torque (arm plus load, device removed) "
+        "along the lift that the PMA carries, on top of cancelling the device's spring and link "
+        "weight [-]; source: assumption (the paper states no assist target for Sec. 5.3)",
+    )
+    cap_n: float = Field(
+        260.0,
+        gt=0,
+        le=1500,
+        description="upper bound of the assist force [N]; source: paper Tables 4 and 6, the "
+        "highest force tracked (260 N, 7.8 N m at the 30 mm pulley)",
+    )
+    settle_s: float = Field(
+        3.0,
+        ge=0.5,
+        le=60,
+        description="rest at the start posture before the trial while the assist force rises to "
+        "its start value [s]; excluded from the EMG; assumption (the device is switched on "
+        "before the lift)",
+    )
+    ramp_s: float = Field(
+        2.0,
+        gt=0,
+        le=60,
+        description="duration of that rise (quintic of Eq. 38), within settle_s [s]; assumption",
+    )
+    controller: str = Field(
+        "ipsmc_leso",
+        description="force controller of every joint [-]; source: paper Sec. 5.3 "
+        "(IPSMC-LESO, Table 3 gains)",
+    )
+
+    @model_validator(mode="after")
+    def _ramp_within_settle(self) -> AssistRule:
+        if self.ramp_s > self.settle_s:
+            raise ValueError("ramp_s must not exceed settle_s")
+        return self
+
+
+class AssistParams(BaseModel):
+    """The experiment family of Sec. 5.3: subjects, loads, lift, wearer, muscles, EMG, assist."""
+
+    model_config = _STRICT
+    subjects: tuple[Annotated[int, Field(ge=1, le=4)], ...] = Field(
+        (1, 2, 3, 4), min_length=1, description="Table 8 subjects (1-4) [-]; source: paper"
+    )
+    loads_kg: tuple[Annotated[float, Field(ge=0, le=20)], ...] = Field(
+        (0.0, 2.0, 4.0, 6.0),
+        min_length=1,
+        description="bar-plate masses lifted [kg]; source: paper Sec. 5.3",
+    )
+    load_in_each_hand: bool = Field(
+        True,
+        description="each hand holds the whole mass (true) or half of it (false) [-]; "
+        "assumption: the paper does not say; true matches the twin's Load (mass per hand) and "
+        "the 4 kg tube of Sec. 5.1",
+    )
+    repetitions: int = Field(
+        3, ge=1, le=20, description="lifts per condition, iEMG averaged [-]; source: paper Sec. 5.3"
+    )
+    side: Literal["left", "right"] = Field(
+        "right",
+        description="arm whose muscles are recorded [-]; assumption: both arms lift and are "
+        "assisted alike, the paper shows one set of electrodes (Fig. 17)",
+    )
+    seed: int = Field(0, ge=0, description="root seed of every random draw [-]")
+    lift: LiftParams = LiftParams()
+    wearer_control: WearerControlParams = WearerControlParams()
+    muscles: MuscleParams = MuscleParams()
+    emg: EmgParams = EmgParams()
+    rule: AssistRule = AssistRule()
+
+
+# -- the device-free model ------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class BareIndex:
+    """Addresses of the four driven joints in the device-free model, JOINTS order."""
+
+    qpos_adr: np.ndarray  #: index into ``d.qpos`` (int)
+    dof_adr: np.ndarray  #: index into ``d.qvel`` (int)
+    wearer_actuator_id: np.ndarray  #: posture servos (int)
+    wearer_ff_actuator_id: np.ndarray  #: the wearer's torque motors; ctrl [N m] (int)
+
+
+def build_spec_without_device(wearer: Wearer, load: Load) -> mujoco.MjSpec:
+    """The scene with the device taken off: the wearer and the load only.
+
+    From :func:`upes_twin.plant.model.build_spec`: the exo links get zero mass and inertia (the
+    wearer's segments, rigidly fixed to them, keep theirs), the hinges lose the torsion springs
+    and the bearing damping, and the cables, PMAs, their sensors and the device's geoms are
+    deleted. The hinges stay as the wearer's shoulder and elbow flexion.
+    """
+    spec = build_spec(wearer, load, "scene")
+    names = [a.name for a in spec.actuators]
+    for sensor in list(spec.sensors):
+        if sensor.name.endswith(("_cable_length", "_cable_force")):
+            spec.delete(sensor)
+    for act in list(spec.actuators):
+        if act.name.endswith("_pma"):
+            spec.delete(act)
+    for tendon in list(spec.tendons):
+        spec.delete(tendon)
+    for key in spec.keys:
+        ctrl = list(key.ctrl)
+        if len(ctrl) == len(names):
+            key.ctrl = [c for c, n in zip(ctrl, names, strict=True) if not n.endswith("_pma")]
+    for geom in list(spec.geoms):
+        if geom.name.endswith(_DEVICE_GEOM_SUFFIXES):
+            spec.delete(geom)
+    for site in list(spec.sites):
+        if "cable" in site.name or site.name.endswith(("_pma_end", "_sheath_exit")):
+            spec.delete(site)
+    for joint in spec.joints:
+        joint.stiffness = [0.0, 0.0, 0.0]
+        joint.damping = [0.0, 0.0, 0.0]
+    for side in SIDES:
+        for link in ("upper_arm", "forearm"):
+            body = spec.body(f"{side}_{link}")
+            body.mass = 0.0
+            body.inertia = [0.0, 0.0, 0.0]
+    return spec
+
+
+def build_model_without_device(wearer: Wearer, load: Load) -> tuple[mujoco.MjModel, BareIndex]:
+    """Compiled device-free model (see :func:`build_spec_without_device`) and its index."""
+    model = build_spec_without_device(wearer, load).compile()
+
+    def ids(kind: mujoco.mjtObj, suffix: str) -> np.ndarray:
+        return np.array([mujoco.mj_name2id(model, kind, j + suffix) for j in JOINTS], dtype=int)
+
+    joint = ids(mujoco.mjtObj.mjOBJ_JOINT, "")
+    return model, BareIndex(
+        qpos_adr=model.jnt_qposadr[joint].astype(int),
+        dof_adr=model.jnt_dofadr[joint].astype(int),
+        wearer_actuator_id=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, "_wearer"),
+        wearer_ff_actuator_id=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, "_wearer_ff"),
+    )
+
+
+# -- one lift ---------------------------------------------------------------------------------
+@dataclass
+class LiftRun:
+    """One simulated lift at the controller rate; arrays (samples, 4) in JOINTS order.
+
+    Samples before ``trial_start_s`` are the settle period (start posture, assist rising).
+    """
+
+    condition: str
+    t: np.ndarray  #: time [s], (samples,)
+    q: np.ndarray  #: joint angle [rad]
+    q_ref: np.ndarray  #: the lift's reference angle [rad]
+    torque: np.ndarray  #: the wearer's joint torque [N m] (+ = flexion)
+    cable_force: np.ndarray  #: true cable tension [N] (0 without the device)
+    desired_force: np.ndarray  #: assist force the controllers track [N] (0 if none)
+    trial_start_s: float  #: start of the trial (end of the settle period) [s]
+
+    @property
+    def trial(self) -> np.ndarray:
+        """Boolean mask of the trial's samples (settle period excluded)."""
+        return self.t >= self.trial_start_s - 1e-9
+
+    def rms_error_deg(self) -> np.ndarray:
+        """RMS joint-angle tracking error over the trial, per joint [deg]."""
+        e = (self.q - self.q_ref)[self.trial]
+        return np.degrees(np.sqrt(np.mean(e**2, axis=0)))
+
+
+def cell_params(
+    subject: int, load_kg: float, params: AssistParams, base: TwinParams | None = None
+) -> TwinParams:
+    """Twin parameters of one cell: Table 8 subject, load per hand, posture = lift start."""
+    per_hand = load_kg if params.load_in_each_hand else load_kg / 2
+    return with_overrides(
+        base or TwinParams(),
+        {
+            "wearer": f"subject{subject}",
+            "load.mass_kg": float(per_hand),
+            "posture.shoulder_deg": params.lift.start_shoulder_deg,
+            "posture.elbow_deg": params.lift.start_elbow_deg,
+        },
+    )
+
+
+def lift_timeline(
+    params: AssistParams, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Sample times [s] (settle period, then the trial) and the joint reference at them.
+
+    Returns t (samples,), angle [rad], rate [rad/s], acceleration [rad/s^2], each (samples, 4)
+    in JOINTS order (both arms do the same lift).
+    """
+    settle = params.rule.settle_s
+    n = int(round((settle + params.lift.duration_s) / dt)) + 1
+    t = np.arange(n) * dt
+    q, qd, qdd = lift_reference(params.lift, t - settle)
+    return t, q[:, _KIND_COLUMN], qd[:, _KIND_COLUMN], qdd[:, _KIND_COLUMN]
+
+
+def assist_force(
+    tp: TwinParams, params: AssistParams, t: np.ndarray, q_ref: np.ndarray
+) -> np.ndarray:
+    """Assist force the controllers track (the module's rule): (samples, 4, 3) in N, N/s, N/s^2.
+
+    ``t`` [s] and ``q_ref`` [rad] (samples, 4) as from :func:`lift_timeline`.
+    """
+    rule = params.rule
+    worn_model, wi = build_model(tp.wearer, tp.load)
+    worn = WearerController(worn_model, wi.qpos_adr, wi.dof_adr, wi.wearer_ff_actuator_id)
+    bare_model, bi = build_model_without_device(tp.wearer, tp.load)
+    bare = WearerController(bare_model, bi.qpos_adr, bi.dof_adr, bi.wearer_ff_actuator_id)
+    torque = worn.static_torque(q_ref) - (1.0 - rule.share) * bare.static_torque(q_ref)
+    force = np.clip(torque / PULLEY_RADIUS_M, 0.0, rule.cap_n)
+    # Switch-on: rise from 0 along Eq. 38's quintic during the settle period.
+    force *= quintic_profile(t / rule.ramp_s)[0][:, None]
+    out = np.empty((t.size, force.shape[1], 3))
+    out[:, :, 0] = force
+    out[:, :, 1] = np.gradient(force, t, axis=0)
+    out[:, :, 2] = np.gradient(out[:, :, 1], t, axis=0)
+    return out
+
+
+def simulate_lift(
+    condition: Condition,
+    tp: TwinParams,
+    params: AssistParams,
+    seed: int = 0,
+    desired: np.ndarray | None = None,
+) -> LiftRun:
+    """One lift of the wearer ``tp.wearer`` holding ``tp.load`` in each hand in ``condition``.
+
+    ``desired`` (samples, 4, 3): the assisted condition's force reference; default: the module's
+    rule (:func:`assist_force`). ``seed`` seeds the twin's sensors.
+    """
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; allowed: {', '.join(CONDITIONS)}")
+    if condition == "removed":
+        return _lift_without_device(tp, params)
+    twin = Twin(tp, seed)
+    m, d, idx = twin.model, twin.data, twin.index
+    wearer = WearerController(
+        m,
+        idx.qpos_adr,
+        idx.dof_adr,
+        idx.wearer_ff_actuator_id,
+        idx.wearer_actuator_id,
+        params.wearer_control,
+    )
+    t, q_ref, qd_ref, qdd_ref = lift_timeline(params, twin.dt)
+    n = t.size
+    ctrls = []
+    if condition == "assisted":
+        if desired is None:
+            desired = assist_force(tp, params, t, q_ref)
+        for j, name in enumerate(JOINTS):
+            ctrls.append((j, registry.create(params.rule.controller, joint_kind(name), twin.dt)))
+    else:
+        desired = np.zeros((n, len(JOINTS), 3))
+    refs = [
+        (j, c, desired[:, j, 0].tolist(), desired[:, j, 1].tolist(), desired[:, j, 2].tolist())
+        for j, c in ctrls
+    ]
+    times = t.tolist()
+    q = np.zeros((n, len(JOINTS)))
+    torque = np.zeros_like(q)
+    force = np.zeros_like(q)
+    u = np.zeros(len(JOINTS))
+    for k in range(n):
+        obs = twin.observation  # read afresh each sample (it may be a new array)
+        q[k] = obs[4]
+        force[k] = obs[1]
+        y = obs[0].tolist()
+        for j, c, xd, vd, ad in refs:
+            u[j] = c.update(times[k], y[j], xd[k], vd[k], ad[k])
+        torque[k] = wearer.apply(d, q_ref[k], qd_ref[k], qdd_ref[k])
+        if k + 1 < n:
+            twin.step(u)
+    return LiftRun(
+        condition, t, q, q_ref, torque, force, desired[:, :, 0].copy(), params.rule.settle_s
+    )
+
+
+def _lift_without_device(tp: TwinParams, params: AssistParams) -> LiftRun:
+    model, bi = build_model_without_device(tp.wearer, tp.load)
+    model.opt.timestep = tp.simulation.physics_dt_s
+    substeps = tp.simulation.substeps
+    data = mujoco.MjData(model)
+    wearer = WearerController(
+        model,
+        bi.qpos_adr,
+        bi.dof_adr,
+        bi.wearer_ff_actuator_id,
+        bi.wearer_actuator_id,
+        params.wearer_control,
+    )
+    t, q_ref, qd_ref, qdd_ref = lift_timeline(params, tp.simulation.control_dt_s)
+    data.qpos[bi.qpos_adr] = q_ref[0]
+    mujoco.mj_forward(model, data)
+    n = t.size
+    q = np.zeros((n, len(JOINTS)))
+    torque = np.zeros_like(q)
+    for k in range(n):
+        q[k] = data.qpos[bi.qpos_adr]
+        torque[k] = wearer.apply(data, q_ref[k], qd_ref[k], qdd_ref[k])
+        if k + 1 < n:
+            mujoco.mj_step(model, data, nstep=substeps)
+    zeros = np.zeros_like(q)
+    return LiftRun("removed", t, q, q_ref, torque, zeros, zeros.copy(), params.rule.settle_s)
+
+
+# -- EMG of a lift ------------------------------------------------------------------------------
+def lift_activations(run: LiftRun, params: AssistParams) -> dict[str, np.ndarray]:
+    """Activation [-] of each recorded muscle of ``params.side`` over the trial."""
+    sh = JOINTS.index(f"{params.side}_shoulder")
+    el = JOINTS.index(f"{params.side}_elbow")
+    trial = run.trial
+    return muscle_activations(run.torque[trial, sh], run.torque[trial, el], params.muscles)
+
+
+def lift_iemg(run: LiftRun, params: AssistParams, rng: np.random.Generator) -> dict[str, float]:
+    """iEMG (Eq. 40) [mV] of each recorded muscle's synthetic sEMG over the trial."""
+    t = run.t[run.trial]
+    out = {}
+    for name, a in lift_activations(run, params).items():
+        _, x = synthesize(t, a, params.emg, rng)
+        out[name] = iemg(x)
+    return out
+
+
+# -- one cell and the family ------------------------------------------------------------------
+@dataclass
+class CellResult:
+    """Outcome of one (subject, load) cell: iEMG per condition, benefits, checks."""
+
+    subject: int
+    load_kg: float
+    target_force_n: dict[str, float]  #: peak assist force over the lift, per joint kind [N]
+    iemg_mv: dict[str, dict[str, float]]  #: condition -> muscle -> mean iEMG [mV]
+    benefit: dict[str, float]  #: muscle -> E, assisted vs removed [-]
+    benefit_unpowered: dict[str, float]  #: muscle -> E, unpowered vs removed [-]
+    rms_error_deg: dict[str, float]  #: condition -> worst joint's RMS angle error [deg]
+    peak_activation: dict[str, dict[str, float]]  #: condition -> muscle -> max activation [-]
+    force_rmse_n: float  #: assisted: RMS of true cable force - assist target, worst joint [N]
+    seconds: float = 0.0
+
+
+def run_cell(
+    subject: int,
+    load_kg: float,
+    params: AssistParams,
+    seed: np.random.SeedSequence | int = 0,
+    base: TwinParams | None = None,
+) -> CellResult:
+    """All conditions and repetitions of one subject and load; every draw from ``seed``."""
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    tp = cell_params(subject, load_kg, params, base)
+    t, q_ref, _, _ = lift_timeline(params, tp.simulation.control_dt_s)
+    desired = assist_force(tp, params, t, q_ref)
+    sums = {c: dict.fromkeys(RECORDED, 0.0) for c in CONDITIONS}
+    err = dict.fromkeys(CONDITIONS, 0.0)
+    peak = {c: dict.fromkeys(RECORDED, 0.0) for c in CONDITIONS}
+    force_rmse = 0.0
+    for _ in range(params.repetitions):
+        for cond in CONDITIONS:
+            run = simulate_lift(cond, tp, params, int(rng.integers(2**31)), desired)
+            for name, value in lift_iemg(run, params, rng).items():
+                sums[cond][name] += value / params.repetitions
+            for name, a in lift_activations(run, params).items():
+                peak[cond][name] = max(peak[cond][name], float(a.max()))
+            err[cond] = max(err[cond], float(run.rms_error_deg().max()))
+            if cond == "assisted":
+                e = (run.cable_force - run.desired_force)[run.trial]
+                rmse = np.sqrt(np.mean(e**2, axis=0))
+                force_rmse = max(force_rmse, float(rmse.max()))
+    side = [JOINTS.index(f"{params.side}_{k}") for k in ("shoulder", "elbow")]
+    return CellResult(
+        subject=subject,
+        load_kg=float(load_kg),
+        target_force_n={
+            k: float(desired[:, j, 0].max())
+            for k, j in zip(("shoulder", "elbow"), side, strict=True)
+        },
+        iemg_mv=sums,
+        benefit={m: benefit(sums["assisted"][m], sums["removed"][m]) for m in RECORDED},
+        benefit_unpowered={m: benefit(sums["unpowered"][m], sums["removed"][m]) for m in RECORDED},
+        rms_error_deg=err,
+        peak_activation=peak,
+        force_rmse_n=force_rmse,
+        seconds=time.perf_counter() - start,
+    )
+
+
+def _run_cell_job(job: tuple[int, float, AssistParams, np.random.SeedSequence, TwinParams | None]):
+    return run_cell(*job)
+
+
+def run_family(
+    params: AssistParams | None = None,
+    base: TwinParams | None = None,
+    processes: int | None = None,
+    progress: bool = True,
+) -> list[CellResult]:
+    """Every (subject, load) cell, in ``processes`` worker processes (default: one per core)."""
+    params = params or AssistParams()
+    cells = [(s, m) for s in params.subjects for m in params.loads_kg]
+    seeds = np.random.SeedSequence(params.seed).spawn(len(cells))
+    jobs = [(s, m, params, ss, base) for (s, m), ss in zip(cells, seeds, strict=True)]
+    processes = max(1, min(processes or os.cpu_count() or 1, len(jobs)))
+    results: list[CellResult | None] = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), unit="cell", disable=not progress, dynamic_ncols=True)
+    if processes == 1:
+        for i, job in enumerate(jobs):
+            results[i] = _run_cell_job(job)
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=processes) as pool:
+            futures = {pool.submit(_run_cell_job, job): i for i, job in enumerate(jobs)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+    bar.close()
+    return [r for r in results if r is not None]
+
+
+def report_rows(cells: list[CellResult]) -> list[dict[str, Any]]:
+    """Rows of the "assist" report: one per subject, load and recorded muscle."""
+    rows = []
+    for c in cells:
+        for name in RECORDED:
+            rows.append(
+                {
+                    "subject": c.subject,
+                    "load_kg": c.load_kg,
+                    "muscle": name,
+                    "benefit": c.benefit[name],
+                    "benefit_unpowered": c.benefit_unpowered[name],
+                    "paper_range": list(PAPER_RANGE[name]),
+                }
+            )
+    rows.sort(key=lambda r: (r["subject"], r["load_kg"], list(RECORDED).index(r["muscle"])))
+    return rows
+
+
+def assist_report(
+    progress: bool = True,
+    params: AssistParams | None = None,
+    base: TwinParams | None = None,
+    processes: int | None = None,
+) -> list[dict[str, Any]]:
+    """The Sec. 5.3 family on the twin: E (Eq. 41) per subject, load and muscle, and the paper's
+    range. Rows: ``{"subject", "load_kg", "muscle", "benefit", "benefit_unpowered",
+    "paper_range"}``; ``benefit`` is assisted vs removed, ``benefit_unpowered`` unpowered vs
+    removed."""
+    return report_rows(run_family(params, base, processes, progress))
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """The report rows as a plain-text table, E in percent."""
+    lines = [
+        f"{'subject':>7} {'load kg':>7} {'muscle':<17} {'E %':>6} {'E unpow %':>9} {'paper %':>9}"
+    ]
+    for r in rows:
+        lo, hi = r["paper_range"]
+        lines.append(
+            f"{r['subject']:>7} {r['load_kg']:>7.0f} {r['muscle']:<17} {100 * r['benefit']:>6.1f} "
+            f"{100 * r['benefit_unpowered']:>9.1f} {100 * lo:>4.0f}-{100 * hi:<4.0f}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,150 @@
+"""Tables of a run's metrics, and the paper-versus-twin comparison of `upes-twin reproduce`."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+TRACKING_KEYS = ("max_abs_error_N", "rmse_N")
+JUMP_KEYS = ("overshoot_N", "undershoot_N", "zero_crossings", "settling_s", "saturated_s")
+HEADERS = {
+    "max_abs_error_N": "max |e| [N]",
+    "rmse_N": "RMSE [N]",
+    "overshoot_N": "overshoot [N]",
+    "undershoot_N": "undershoot [N]",
+    "zero_crossings": "zero crossings",
+    "settling_s": "settling [s]",
+    "saturated_s": "saturated [s]",
+}
+
+
+def fmt(value: Any) -> str:
+    """A table cell: ints as they are, floats to 2 decimals, None as a dash."""
+    if value is None:
+        return "-"
+    if isinstance(value, (bool, int)):
+        return str(value)
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    return str(value)
+
+
+def table(headers: list[str], rows: Iterable[list[Any]]) -> str:
+    """A plain-text table with aligned columns."""
+    cells = [headers] + [[fmt(c) for c in row] for row in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def metrics_table(
+    metrics: Mapping[str, Mapping[str, Any]], paper: Mapping[str, Any] | None = None
+) -> str:
+    """Metrics per joint; with the paper's values beside the twin's when given."""
+    keys = [k for k in (*TRACKING_KEYS, *JUMP_KEYS) if any(k in m for m in metrics.values())]
+    headers = ["joint"]
+    for k in keys:
+        if paper and k in paper:
+            headers += [f"{HEADERS[k]} paper", f"{HEADERS[k]} twin"]
+        else:
+            headers.append(HEADERS[k])
+    rows = []
+    for joint, m in metrics.items():
+        row: list[Any] = [joint]
+        for k in keys:
+            if paper and k in paper:
+                row.append(paper[k])
+            row.append(m.get(k))
+        rows.append(row)
+    return table(headers, rows)
+
+
+def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
+    """The side-by-side text of `upes-twin reproduce`."""
+    parts = []
+    for key, title in (
+        ("table4", "Table 4: IPSMC-LESO, no load"),
+        ("table6", "Table 6: IPSMC-LESO, 4 kg load"),
+    ):
+        rows = [
+            [
+                r["joint"],
+                r["target_N"],
+                r["paper"]["max_abs_error_N"],
+                r["twin"]["max_abs_error_N"],
+                r["ratio"]["max_abs_error_N"],
+                r["paper"]["rmse_N"],
+                r["twin"]["rmse_N"],
+                r["ratio"]["rmse_N"],
+            ]
+            for r in report.get(key, [])
+        ]
+        parts.append(
+            f"{title}\n"
+            + table(
+                [
+                    "joint",
+                    "target [N]",
+                    "max |e| paper",
+                    "max |e| twin",
+                    "twin/paper",
+                    "RMSE paper",
+                    "RMSE twin",
+                    "twin/paper",
+                ],
+                rows,
+            )
+        )
+    rows = [
+        [
+            r["joint"],
+            r["controller"],
+            r["overshoot_N"],
+            r["undershoot_N"],
+            r["zero_crossings"],
+            r["settling_s"],
+            r["saturated_s"],
+        ]
+        for r in report.get("discontinuity", [])
+    ]
+    parts.append(
+        "Discontinuity tests (Eq. 39, Figs. 14-15; the paper reports these as figures)\n"
+        + table(
+            [
+                "joint",
+                "controller",
+                "overshoot [N]",
+                "undershoot [N]",
+                "zero crossings",
+                "settling [s]",
+                "saturated [s]",
+            ],
+            rows,
+        )
+    )
+    checks = report.get("checks", [])
+    variant = report.get("variant_bandwidth_leso")
+    if checks:
+        parts.append(
+            "Claims of the paper checked on the twin\n"
+            + table(
+                ["claim", "holds", "detail"],
+                [[c["claim"], c["holds"], c["detail"]] for c in checks],
+            )
+        )
+    if report.get("assist"):
+        from upes_twin.experiments.muscle_effort import format_table
+
+        parts.append(
+            "Assist benefit E = 1 - I_EX / I_UNEX (Eq. 41), iEMG of Eq. 40, Sec. 5.3 "
+            "and Fig. 18\n" + format_table(report["assist"])
+        )
+    if variant:
+        parts.append(
+            "Variant, not the paper's gains: "
+            + variant["rule"]
+            + "\n\n"
+            + reproduction_tables({k: v for k, v in variant.items() if k != "rule"})
+        )
+    return "\n\n".join(parts)

@@ -1,0 +1,191 @@
+"""The twin's parameters: one validated tree, read from a TOML file that users copy and edit.
+
+Every number lives once, as the default of a pydantic field whose description gives its unit and
+its source. ``upes-twin params`` writes the whole tree as a commented TOML file (the shipped copy
+is ``upes_twin/params/default.toml``; a test keeps it in sync). A user file may set any subset of
+the fields; the rest keep their defaults. Unknown fields, NaN and out-of-range values are refused
+with one line naming the file, the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from upes_twin.errors import ConfigError, format_validation_error
+from upes_twin.plant.model import LOADS, Load
+from upes_twin.plant.pma import DriftParams, HysteresisParams, PmaParams
+from upes_twin.plant.regulator import RegulatorParams
+from upes_twin.plant.sensors import EncoderParams, LoadCellParams
+from upes_twin.wearer.anthropometry import SUBJECTS, Wearer
+from upes_twin.wearer.posture import PostureParams
+
+DEFAULT_PARAMS_FILE = Path(__file__).with_name("default.toml")
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class SimulationParams(BaseModel):
+    """Rates of the physics and of the controller."""
+
+    model_config = _STRICT
+    physics_dt_s: float = Field(
+        0.001,
+        gt=0,
+        le=0.001,
+        description="MuJoCo time step [s]; source: issue #2 asks for 1 kHz or finer; the pneumatic "
+        "states are integrated at it",
+    )
+    control_dt_s: float = Field(
+        0.005,
+        gt=0,
+        le=0.1,
+        description="controller sample time [s]; 200 Hz as on the device (paper Sec. 5)",
+    )
+
+    @model_validator(mode="after")
+    def _whole_substeps(self) -> SimulationParams:
+        ratio = self.control_dt_s / self.physics_dt_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError("control_dt_s must be a whole multiple of physics_dt_s")
+        return self
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control sample."""
+        return round(self.control_dt_s / self.physics_dt_s)
+
+
+class TwinParams(BaseModel):
+    """Everything that defines the plant: device, drive train, sensors, wearer, load."""
+
+    model_config = _STRICT
+    simulation: SimulationParams = SimulationParams()
+    pma: PmaParams = PmaParams()
+    hysteresis: HysteresisParams = HysteresisParams()
+    drift: DriftParams = DriftParams()
+    regulator: RegulatorParams = RegulatorParams()
+    load_cell: LoadCellParams = LoadCellParams()
+    encoder: EncoderParams = EncoderParams()
+    wearer: Wearer = Wearer()
+    load: Load = Load()
+    posture: PostureParams = PostureParams()
+
+    @field_validator("wearer", mode="before")
+    @classmethod
+    def _wearer_preset(cls, value: Any) -> Any:
+        return _preset(value, SUBJECTS, "wearer")
+
+    @field_validator("load", mode="before")
+    @classmethod
+    def _load_preset(cls, value: Any) -> Any:
+        return _preset(value, LOADS, "load")
+
+
+def _preset(value: Any, presets: Mapping[str, BaseModel], what: str) -> Any:
+    if isinstance(value, str):
+        if value not in presets:
+            raise ValueError(f"unknown {what} preset {value!r}; allowed: {', '.join(presets)}")
+        return presets[value]
+    return value
+
+
+def parse_params(data: Mapping[str, Any], source: str = "") -> TwinParams:
+    """Validate a (possibly partial) nested mapping; ConfigError naming source and field."""
+    try:
+        return TwinParams.model_validate(dict(data))
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, source)) from None
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file as a dict; ConfigError if it is missing or not TOML."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, expected a TOML file") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from None
+
+
+def load_params(path: str | Path | None = None) -> TwinParams:
+    """Parameters from a TOML file (any subset of fields), defaults for the rest."""
+    if path is None:
+        return TwinParams()
+    return parse_params(read_toml(path), str(path))
+
+
+def with_overrides(
+    params: TwinParams, overrides: Mapping[str, Any], source: str = ""
+) -> TwinParams:
+    """A copy with dotted-path overrides applied, e.g. {"load.mass_kg": 2.0}; validated."""
+    data = params.model_dump()
+    for dotted, value in overrides.items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            if not isinstance(node.get(key), dict):
+                raise ConfigError(f"{source + ': ' if source else ''}{dotted}: unknown parameter")
+            node = node[key]
+        if leaf not in node:
+            raise ConfigError(f"{source + ': ' if source else ''}{dotted}: unknown parameter")
+        node[leaf] = value
+    return parse_params(data, source)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else "nan"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def to_toml(params: TwinParams | None = None) -> str:
+    """The parameter tree as a commented TOML file: each value with its unit and source."""
+    params = params or TwinParams()
+    lines = [
+        "# upes-twin parameters. Every value: unit and source in the comment above it.",
+        "# Copy this file, edit what you need (any subset of fields is allowed) and pass it with",
+        "# --params FILE. Generated by `upes-twin params`; do not edit the shipped copy by hand.",
+    ]
+    for section in TwinParams.model_fields:
+        sub = getattr(params, section)
+        lines += ["", f"[{section}]"]
+        doc = (type(sub).__doc__ or "").strip().splitlines()
+        if doc:
+            lines.append(f"# {doc[0]}")
+        for name, field in type(sub).model_fields.items():
+            value = getattr(sub, name)
+            for chunk in _wrap(field.description or ""):
+                lines.append(f"# {chunk}")
+            if value is None:
+                lines.append(f"# {name} = (unset)")
+            else:
+                lines.append(f"{name} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def _wrap(text: str, width: int = 98) -> list[str]:
+    words, out, line = text.split(), [], ""
+    for word in words:
+        if line and len(line) + 1 + len(word) > width:
+            out.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    return out + ([line] if line else [])

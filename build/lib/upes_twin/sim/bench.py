@@ -1,0 +1,198 @@
+"""`upes-twin bench`: what the twin costs per simulated second, measured in one process run.
+
+Compared on the same compiled model and the same simulated time (the bilateral scenario,
+4 joints, 1 kHz physics, 200 Hz IPSMC-LESO):
+
+- ``bare_loop``: MuJoCo alone, ``mj_step`` called once per physics step from Python (the least a
+  closed loop driven from Python can cost);
+- ``bare_nstep``: MuJoCo alone, all steps in one ``mj_step(m, d, nstep=N)`` call;
+- ``twin``: the full closed-loop run (pneumatics, sensors, controllers, metrics);
+- ``twin_rrd``: the same run recorded into an .rrd file as ``upes-twin run --save`` does it
+  (:func:`upes_twin.viewer.recording.run_recorded`);
+- batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
+  processes, pool start-up included.
+
+Each figure is the best of several rounds (the least disturbed by the machine), each round
+running every measure of its group in turn: the four single-process ones, the worker pools.
+Beside them, what else the machine did meanwhile (Linux): the CPU used by other processes and
+stolen by the hypervisor, in cores. The recording needs the second core (Rerun encodes,
+compresses and writes on its own threads), the 2-process pool both: a busy machine inflates those
+ratios, and the table says so.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import mujoco
+
+from upes_twin.experiments.report import table
+from upes_twin.plant.twin import Twin
+from upes_twin.sim.batch import Job, run_many
+from upes_twin.sim.scenario import load_scenario
+from upes_twin.sim.simulation import run
+
+BENCH_SCENARIO = "bilateral_260"
+#: Cores of other work (other processes' CPU plus stolen time) above which the table warns that
+#: the ratios may be inflated: a tenth of the second core the recording and the pool rely on.
+BUSY_MACHINE_CORES = 0.1
+
+
+def _cpu_seconds() -> tuple[float, float, float] | None:
+    """CPU time so far [s]: every CPU's busy time, the time stolen by the hypervisor, and this
+    process's with its finished children's; None without ``/proc/stat`` (not Linux)."""
+    try:
+        with open("/proc/stat") as f:
+            ticks = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = ticks
+    hz = os.sysconf("SC_CLK_TCK")
+    own = os.times()
+    mine = own.user + own.system + own.children_user + own.children_system
+    return (user + nice + system + irq + softirq) / hz, steal / hz, mine
+
+
+def _machine_load(measure: Callable[[], Any]) -> tuple[Any, dict[str, float] | None]:
+    """``measure()`` and, over it, the cores of CPU other processes used and the hypervisor
+    stole (CPU seconds per wall second)."""
+    before, start = _cpu_seconds(), time.perf_counter()
+    out = measure()
+    after, wall = _cpu_seconds(), time.perf_counter() - start
+    if before is None or after is None:
+        return out, None
+    busy, stolen, mine = (b - a for a, b in zip(before, after, strict=True))
+    return out, {"other_cores": max(0.0, busy - mine) / wall, "stolen_cores": stolen / wall}
+
+
+def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
+    """The best wall time [s] of each of ``fns`` over ``repeats`` rounds, each round running every
+    function once in turn (so a slow spell of the machine hits all of them, not one)."""
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
+
+
+def bench(
+    duration_s: float = 20.0,
+    max_processes: int | None = None,
+    repeats: int = 5,
+    batch_repeats: int = 5,
+) -> dict[str, Any]:
+    """Measure the costs above; seconds of wall time per run and their ratios. ``repeats`` and
+    ``batch_repeats``: interleaved rounds of the single-process and of the batch measures."""
+    scn, path = load_scenario(BENCH_SCENARIO)
+    scn = scn.model_copy(update={"duration_s": duration_s})
+    twin = Twin(seed=scn.seed)
+    m, d = twin.model, twin.data
+    steps = round(duration_s / m.opt.timestep)
+
+    def bare_loop() -> None:
+        twin.reset()
+        for _ in range(steps):
+            mujoco.mj_step(m, d)
+
+    def bare_nstep() -> None:
+        twin.reset()
+        mujoco.mj_step(m, d, nstep=steps)
+
+    results: dict[str, Any] = {
+        "scenario": scn.name,
+        "simulated_s": duration_s,
+        "physics_steps": steps,
+        "repeats": repeats,
+    }
+    from upes_twin.viewer.recording import run_recorded
+
+    with tempfile.TemporaryDirectory() as tmp:
+        rrd = Path(tmp) / "bench.rrd"  # rewritten by each repeat, as a repeated --save would be
+        fns = {
+            "bare_loop_s": bare_loop,
+            "bare_nstep_s": bare_nstep,
+            "twin_s": lambda: run(scn, path),
+            "twin_rrd_s": lambda: run_recorded(scn, path, rrd),
+        }
+        best, single_load = _machine_load(lambda: _best_interleaved(fns, repeats))
+    results.update(best)
+    results["twin_over_bare_loop"] = results["twin_s"] / results["bare_loop_s"]
+    results["twin_over_bare_nstep"] = results["twin_s"] / results["bare_nstep_s"]
+    results["rrd_over_twin"] = results["twin_rrd_s"] / results["twin_s"]
+
+    max_processes = max_processes or os.cpu_count() or 1
+    jobs = [Job(scn.model_dump(), str(path), seed=s) for s in range(8 * max_processes)]
+    pools = {  # worker pools of each size, start-up included
+        procs: partial(run_many, jobs, procs, progress=False, in_process=False)
+        for procs in range(1, max_processes + 1)
+    }
+    batch, batch_load = _machine_load(lambda: _best_interleaved(pools, batch_repeats))
+    results["batch_repeats"] = batch_repeats
+    results["batch_runs"] = len(jobs)
+    results["batch_s"] = batch
+    results["batch_speedup"] = {p: batch[1] / s for p, s in batch.items()}
+    results["machine_load"] = {"single_process": single_load, "batch": batch_load}
+    return results
+
+
+def bench_table(r: dict[str, Any]) -> str:
+    """The measurements as text, with the targets of issue #4 beside them."""
+    sim = r["simulated_s"]
+    rows = [
+        ["MuJoCo bare, mj_step per step", r["bare_loop_s"], 1e3 * r["bare_loop_s"] / sim, "", ""],
+        [
+            "MuJoCo bare, one mj_step(nstep)",
+            r["bare_nstep_s"],
+            1e3 * r["bare_nstep_s"] / sim,
+            "",
+            "",
+        ],
+        [
+            "twin closed loop",
+            r["twin_s"],
+            1e3 * r["twin_s"] / sim,
+            f"{r['twin_over_bare_loop']:.2f}x loop, {r['twin_over_bare_nstep']:.2f}x nstep",
+            "<= 2x bare",
+        ],
+        [
+            "twin + .rrd recording",
+            r["twin_rrd_s"],
+            1e3 * r["twin_rrd_s"] / sim,
+            f"{r['rrd_over_twin']:.2f}x twin",
+            "<= 1.3x twin",
+        ],
+    ]
+    for procs, secs in r["batch_s"].items():
+        rows.append(
+            [
+                f"batch of {r['batch_runs']} runs, {procs} process(es)",
+                secs,
+                1e3 * secs / (sim * r["batch_runs"]),
+                f"{r['batch_speedup'][procs]:.2f}x speed-up",
+                ">= 1.8x on 2" if procs == 2 else "",
+            ]
+        )
+    head = (
+        f"{r['scenario']}: {sim:g} s simulated, {r['physics_steps']} physics steps, "
+        f"wall time best of {r['repeats']} interleaved rounds "
+        f"(batch: of {r['batch_repeats']})"
+    )
+    lines = [head, table(["what", "wall [s]", "wall per sim s [ms]", "ratio", "target"], rows)]
+    for group, load in r["machine_load"].items():
+        if load is None:
+            continue
+        lines.append(
+            f"{group.replace('_', '-')} rounds: other processes used {load['other_cores']:.2f} "
+            f"cores, the hypervisor stole {load['stolen_cores']:.2f}"
+        )
+        if load["other_cores"] + load["stolen_cores"] > BUSY_MACHINE_CORES:
+            lines.append("  a busy machine: the ratios above may be inflated; run it again")
+    return "\n".join(lines)

@@ -1,0 +1,253 @@
+"""Scenarios: what a run does, described as data in a TOML file and validated.
+
+A scenario names the driven joints with their force trajectories and controllers, the wearer, the
+load, the duration, the seed, optional disturbances, parameter overrides and sweeps::
+
+    name = "noload_shoulder_140"
+    description = "Table 4, Fig. 8: shoulder flexion, 140 N, no load"
+    duration_s = 20.0
+    seed = 1
+    controller = "ipsmc_leso"        # default for every driven joint
+    wearer = "default"               # a preset name or {height_m = ..., mass_kg = ...}
+    load = "none"                    # a preset name or {mass_kg = ..., lh_m = ...}
+    params = "my_params.toml"        # optional parameter file, relative to this file
+
+    [[joint]]
+    name = "left_shoulder"
+    trajectory = [{kind = "quintic", t0 = 0.0, tf = 10.0, to = 140.0}]
+    gains = {kp = 270.0}             # optional, over the controller's defaults for this joint
+
+    [overrides]                      # optional, dotted parameter paths
+    "regulator.zeta" = 0.8
+
+    [sweep]                          # optional, for `upes-twin batch`: one run per combination
+    "load.mass_kg" = [0.0, 2.0, 4.0]
+
+Joints not listed are not driven: their regulators get 0 V. Instead of trajectories the driven
+joints may follow assist modes switched by an intent source::
+
+    [assist_modes]
+    intent = "scripted"              # or "semg", or any installed upes_twin.intent_sources
+    [assist_modes.intent_params]
+    events = [[1.0, "wave_out"], [13.0, "fist"]]
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from upes_twin.errors import ConfigError, format_validation_error
+from upes_twin.joints import JOINTS
+from upes_twin.params import TwinParams, load_params, read_toml, with_overrides
+from upes_twin.resources import scenario_dir
+from upes_twin.sim.trajectories import Segment
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class JointSpec(BaseModel):
+    """One driven joint: its desired force and, optionally, its own controller and gains."""
+
+    model_config = _STRICT
+    name: str = Field(description=f"driven joint, one of {', '.join(JOINTS)}")
+    trajectory: list[Segment] = Field(
+        default_factory=list,
+        description="desired cable force segments (none when [assist_modes] sets the force)",
+    )
+    controller: str | None = Field(None, description="controller name (default: scenario's)")
+    gains: dict[str, float | str] = Field(
+        default_factory=dict, description="gain overrides (numbers; a few options are words)"
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _known_joint(cls, value: str) -> str:
+        if value not in JOINTS:
+            raise ValueError(f"unknown joint {value!r}; allowed: {', '.join(JOINTS)}")
+        return value
+
+
+class TorqueDisturbance(BaseModel):
+    """An external torque on a joint over a time window (someone bumps the arm) [N m]."""
+
+    model_config = _STRICT
+    kind: Literal["torque"] = "torque"
+    joint: str = Field(description="joint the torque acts on")
+    t0: float = Field(ge=0, description="start [s]")
+    duration_s: float = Field(gt=0, description="duration [s]")
+    torque_Nm: float = Field(ge=-100, le=100, description="torque, positive in flexion [N m]")
+
+    @field_validator("joint")
+    @classmethod
+    def _known_joint(cls, value: str) -> str:
+        return JointSpec._known_joint(value)
+
+
+class AssistModes(BaseModel):
+    """The assist force set by modes that an intent source switches (paper Sec. 1, Fig. 1)."""
+
+    model_config = _STRICT
+    intent: str = Field("scripted", description="intent source (entry point), e.g. scripted, semg")
+    intent_params: dict[str, Any] = Field(
+        default_factory=dict, description="the source's parameters, e.g. events = [[t, gesture]]"
+    )
+    modes: dict[str, Any] = Field(
+        default_factory=dict, description="mode-manager parameters (presets, initial_mode, ...)"
+    )
+
+
+class Scenario(BaseModel):
+    """A run of the twin: driven joints, wearer, load, duration, seed, disturbances."""
+
+    model_config = _STRICT
+    name: str = Field(min_length=1, description="identifier used in tables and file names")
+    description: str = ""
+    duration_s: float = Field(20.0, gt=0, le=3600, description="simulated time [s]")
+    seed: int = Field(0, ge=0, description="seed of every random draw of the run")
+    controller: str = Field("ipsmc_leso", description="controller of every driven joint")
+    wearer: str | dict[str, float] | None = Field(None, description="preset name or fields")
+    load: str | dict[str, float] | None = Field(None, description="preset name or fields")
+    params: str | None = Field(None, description="parameter file, relative to the scenario")
+    joint: list[JointSpec] = Field(min_length=1, description="the driven joints")
+    disturbance: list[TorqueDisturbance] = Field(default_factory=list)
+    assist_modes: AssistModes | None = Field(
+        None, description="the driven joints follow assist modes switched by intent"
+    )
+    overrides: dict[str, Any] = Field(default_factory=dict, description="dotted parameter paths")
+    sweep: dict[str, list[Any]] = Field(default_factory=dict, description="values per parameter")
+    paper: dict[str, Any] = Field(default_factory=dict, description="published values to compare")
+
+    @model_validator(mode="after")
+    def _distinct_joints(self) -> Scenario:
+        names = [j.name for j in self.joint]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"joint {sorted(dup)[0]!r} listed twice")
+        for spec in self.joint:
+            if bool(spec.trajectory) == (self.assist_modes is not None):
+                raise ValueError(
+                    f"joint {spec.name!r}: give a trajectory, or [assist_modes], "
+                    "not both or neither"
+                )
+        for key, values in self.sweep.items():
+            if not values:
+                raise ValueError(f"sweep {key!r} has no values")
+        return self
+
+    def controller_of(self, spec: JointSpec) -> str:
+        """Controller name of a driven joint."""
+        return spec.controller or self.controller
+
+
+def bundled() -> dict[str, Path]:
+    """Bundled scenario files by name."""
+    return {p.stem: p for p in sorted(scenario_dir().glob("*.toml"))}
+
+
+def resolve(name_or_path: str) -> Path:
+    """A bundled scenario name or a path to a file; ConfigError listing the bundled ones."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"{path}: file not found")
+        return path
+    found = bundled()
+    if name_or_path not in found:
+        raise ConfigError(
+            f"unknown scenario {name_or_path!r}; bundled: {', '.join(found)} "
+            "(or give a path to a .toml file)"
+        )
+    return found[name_or_path]
+
+
+def parse_scenario(data: dict[str, Any], source: str = "") -> Scenario:
+    """Validate scenario data; ConfigError naming the source and the field."""
+    try:
+        scn = Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, source)) from None
+    if scn.assist_modes is not None:
+        check_assist_modes(scn.assist_modes, f"{source or scn.name}: assist_modes")
+    return scn
+
+
+def check_assist_modes(spec: AssistModes, where: str) -> None:
+    """ConfigError now, not mid-run, if the modes, the intent source or its gesture map is wrong.
+
+    Every mode that a gesture maps to must be one of the mode manager's presets.
+    """
+    from upes_twin.control import intent
+    from upes_twin.control.modes import ModeParams
+
+    try:
+        presets = ModeParams(**spec.modes).presets
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, f"{where}.modes")) from None
+    try:
+        intent.source_class(spec.intent)
+    except ConfigError as err:
+        raise ConfigError(f"{where}.intent: {err}") from None
+    params = intent.source_params(spec.intent, spec.intent_params, where)
+    for gesture, mode in getattr(params, "gesture_modes", {}).items():
+        if mode is not None and mode not in presets:
+            raise ConfigError(
+                f"{where}.intent_params.gesture_modes.{gesture}: unknown mode {mode!r}; "
+                f"allowed: {', '.join(presets)}, or null (no change)"
+            )
+
+
+def load_scenario(name_or_path: str) -> tuple[Scenario, Path]:
+    """Read and validate a scenario by bundled name or path."""
+    path = resolve(name_or_path)
+    return parse_scenario(read_toml(path), str(path)), path
+
+
+def scenario_params(scn: Scenario, where: Path | None = None) -> TwinParams:
+    """The plant parameters of a scenario: its file, wearer, load and overrides applied."""
+    source = str(where) if where else scn.name
+    base = load_params((where.parent if where else Path()) / scn.params if scn.params else None)
+    over: dict[str, Any] = {}
+    if scn.wearer is not None:
+        over["wearer"] = scn.wearer
+    if scn.load is not None:
+        over["load"] = scn.load
+    params = with_overrides(base, over, source) if over else base
+    plant_overrides = {k: v for k, v in scn.overrides.items() if not k.startswith("joint.")}
+    return with_overrides(params, plant_overrides, source) if plant_overrides else params
+
+
+def expand_sweep(scn: Scenario) -> list[Scenario]:
+    """One scenario per combination of the sweep's values (the scenario itself if none).
+
+    A sweep key is a dotted parameter path ("load.mass_kg") or a gain of a driven joint
+    ("joint.left_shoulder.gains.kp"), or "seed".
+    """
+    if not scn.sweep:
+        return [scn]
+    keys = list(scn.sweep)
+    runs = []
+    for values in itertools.product(*(scn.sweep[k] for k in keys)):
+        data = scn.model_dump()
+        data["sweep"] = {}
+        label = []
+        for key, value in zip(keys, values, strict=True):
+            label.append(f"{key.split('.')[-1]}={value}")
+            if key == "seed":
+                data["seed"] = value
+            elif key.startswith("joint."):
+                _, joint, field, gain = (key.split(".") + ["", "", ""])[:4]
+                spec = next((j for j in data["joint"] if j["name"] == joint), None)
+                if spec is None or field != "gains" or not gain:
+                    raise ConfigError(
+                        f"{scn.name}: sweep {key!r}: expected joint.<driven joint>.gains.<gain>"
+                    )
+                spec["gains"][gain] = value
+            else:
+                data["overrides"] = {**data["overrides"], key: value}
+        data["name"] = f"{scn.name}[{','.join(label)}]"
+        runs.append(parse_scenario(data, scn.name))
+    return runs

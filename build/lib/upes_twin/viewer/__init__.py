@@ -1,0 +1,1 @@
+"""Viewing: runs recorded and streamed to Rerun, the device in 3D, recordings read back."""

@@ -1,0 +1,104 @@
+"""Standard linear ADRC (Gao 2003): the LESO of Eq. 19 plus a PD law on the estimated state.
+
+    u = (kp_c (xd - x̂1) + kd_c (vd - x̂2) + ad - x̂3) / b0,   kp_c = ωc², kd_c = 2 ωc,
+
+clamped to [0, 10] V. With a perfect observer the error obeys ë + 2ωc ė + ωc² e = 0: a double pole
+at -ωc (Gao's bandwidth parameterisation of the controller). The observer is the same exact-ZOH
+LESO as IPSMC-LESO (see ``upes_twin_controllers.leso``), fed the voltage actually applied.
+
+Default ωc: 16 rad/s for the shoulder and 30 rad/s for the elbow, i.e. about sqrt(kp) of Table 3's
+IPSMC-LESO coupling (sqrt(270) = 16.4, sqrt(900) = 30), so the two controllers have comparable
+small-signal bandwidth; ADRC is critically damped where IPSMC-LESO's coupling has
+ζ = (kd + λ)/(2 sqrt(kp)) = 0.38 and 0.22. Not from the paper: a comparison baseline.
+
+Sampling limit (measured on the nominal test plant at 200 Hz, 260 N quintic): with the
+bandwidth-form LESO the closed loop is stable up to ωo = 200 rad/s (shoulder) and 250 rad/s
+(elbow) and oscillates at 250 and 300 rad/s. Max error on that ramp: 2.5 / 1.1 N with Table 3's
+β (shoulder / elbow), smallest near ωo = 60-80 rad/s (0.08 / 0.04 N).
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from pydantic import Field
+
+from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
+from upes_twin_controllers.leso import (
+    B0_FIELD,
+    BETA1_FIELD,
+    BETA2_FIELD,
+    BETA3_FIELD,
+    OMEGA_O_FIELD,
+    TABLE3_LESO,
+    Leso,
+    LesoGains,
+    describe_poles,
+    observer_gains,
+)
+
+
+class Adrc:
+    """Linear active disturbance rejection control (Gao 2003) with Table 3's LESO."""
+
+    class Params(LesoGains):
+        """ADRC gains: controller bandwidth and the LESO."""
+
+        omega_c: float = Field(
+            gt=0,
+            description="controller bandwidth ωc [rad/s]; kp_c = ωc², "
+            "kd_c = 2ωc (Gao 2003); default ≈ sqrt(kp) of Table 3",
+        )
+        b0: float = Field(**B0_FIELD)
+        beta1: float = Field(**BETA1_FIELD)
+        beta2: float = Field(**BETA2_FIELD)
+        beta3: float = Field(**BETA3_FIELD)
+        omega_o: float | None = Field(None, **OMEGA_O_FIELD)
+
+    DEFAULTS: ClassVar = {
+        "shoulder": {"omega_c": 16.0, **TABLE3_LESO["shoulder"]},
+        "elbow": {"omega_c": 30.0, **TABLE3_LESO["elbow"]},
+    }
+    SIGNALS: ClassVar = ("x1_hat", "x2_hat", "x3_hat")
+
+    def configure(self, params: Params, dt: float) -> None:
+        """Gains from ``params``; precompute the LESO's ZOH matrices."""
+        self.params = params
+        self.dt = float(dt)
+        self._leso = Leso.from_params(params, dt)
+        self._kp = params.omega_c**2
+        self._kd = 2.0 * params.omega_c
+        self._inv_b0 = 1.0 / params.b0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the observer and the last voltage; the next update re-initialises."""
+        self._first = True
+        self._u = 0.0
+
+    def update(self, t: float, y: float, xd: float, vd: float, ad: float) -> float:
+        """Regulator voltage [V] from the measured force y [N] and the reference xd, vd, ad."""
+        leso = self._leso
+        if self._first:
+            self._first = False
+            leso.reset(y)
+        else:
+            leso.update(y, self._u)
+        u = (self._kp * (xd - leso.x1) + self._kd * (vd - leso.x2) + ad - leso.x3) * self._inv_b0
+        u = VOLTAGE_MIN_V if not u > VOLTAGE_MIN_V else (VOLTAGE_MAX_V if u > VOLTAGE_MAX_V else u)
+        self._u = u
+        return u
+
+    def signals(self) -> tuple[float, ...]:
+        """(x̂1 [N], x̂2 [N/s], x̂3 [N/s^2])."""
+        leso = self._leso
+        return (leso.x1, leso.x2, leso.x3)
+
+    @staticmethod
+    def describe(params: Params) -> str:
+        """LESO poles and the controller's double pole."""
+        b = observer_gains(params.beta1, params.beta2, params.beta3, params.omega_o)
+        return (
+            f"{describe_poles(*b)}; controller double pole at -ωc = {-params.omega_c:g} 1/s "
+            f"(kp_c = {params.omega_c**2:g} 1/s^2, kd_c = {2 * params.omega_c:g} 1/s)"
+        )

@@ -1,0 +1,206 @@
+"""Third-order linear extended state observer (LESO) of Eq. 19, discretised exactly (ZOH).
+
+Continuous observer (Chu et al. 2022, Eq. 19), states force x1 [N], its rate x2 [N/s] and the total
+disturbance x3 [N/s^2], input b0*u with u the applied regulator voltage [V]::
+
+    x̂' = (A - L C) x̂ + B b0 u + L y,   A = [[0,1,0],[0,0,1],[0,0,0]], B = [0,1,0]^T, C = [1,0,0],
+    L = [β1, β2, β3]^T,
+
+characteristic polynomial s^3 + β1 s^2 + β2 s + β3 (Hurwitz iff all β > 0 and β1 β2 > β3).
+``omega_o`` selects Gao's bandwidth form β = (3ωo, 3ωo², ωo³): a triple pole at -ωo.
+
+Discretisation: exact zero-order hold of the whole observer. Over one sample of length T the
+input u and the measurement y are held constant, so
+
+    x̂_k = Φ x̂_{k-1} + Γu u_{k-1} + Γy y_k,   Φ = exp((A - LC) T),
+    [Γu Γy] = ∫_0^T exp((A - LC) τ) dτ [B b0, L],
+
+computed once in ``configure`` with ``scipy.linalg.expm`` of the augmented matrix and stored as
+Python floats. u_{k-1} is the voltage actually applied over the past sample (after the 0-10 V
+clamp); y is held at its newest sample y_k (the current-estimator choice: it removes the one-sample
+lag of holding y_{k-1}; the poles are those of Φ either way). The discrete poles are exactly
+exp(p_i T) of the continuous poles p_i, so the observer is stable for every Hurwitz β and every T,
+and its damping is the designed one.
+
+What not to do: explicit Euler, Φ_E = I + T (A - LC), has poles 1 + p_i T. At 200 Hz with
+Table 3's β it is still stable, but only just and less damped than designed: the lightly damped
+pair maps to |z| = 0.99801 (shoulder) and 0.99904 (elbow) instead of exp(Re p T) = 0.99750 and
+0.99833, i.e. an equivalent decay rate of 0.40 1/s instead of 0.50 (shoulder) and 0.19 instead of
+0.33 (elbow). In bandwidth form Euler's triple pole is 1 - ωo T: it rings at the Nyquist
+frequency for ωo > 1/T = 200 rad/s and is unstable for ωo > 2/T = 400 rad/s, while the exact map
+is stable for every ωo. The exact map costs 15 multiply-adds per sample.
+
+Table 3's β are not in bandwidth form: their poles are about -39.0, -0.50 ± 6.39j (shoulder) and
+-42.3, -0.33 ± 7.52j (elbow), damping ratio 0.078 and 0.044 — stable but lightly damped (see
+``describe_poles``). /work/shared/MODELING.md, "The LESO gains of Table 3".
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from scipy.linalg import expm
+
+#: Nominal input gain b0 [N/(V s^2)], Table 3 (force as the controlled output).
+B0_N_PER_V_S2 = 1000.0
+#: Damping ratio below which a pole pair is reported as lightly damped [-].
+LIGHT_DAMPING_ZETA = 0.3
+
+# Field definitions shared by every controller that embeds the LESO (keep the wording in one place).
+B0_FIELD = dict(gt=0, description="nominal input gain b0 [N/(V s^2)]; Table 3")
+BETA1_FIELD = dict(gt=0, description="LESO gain β1 [1/s]; Table 3")
+BETA2_FIELD = dict(gt=0, description="LESO gain β2 [1/s^2]; Table 3")
+BETA3_FIELD = dict(gt=0, description="LESO gain β3 [1/s^3]; Table 3")
+OMEGA_O_FIELD = dict(
+    gt=0,
+    description="LESO bandwidth ωo [rad/s]; if set, β = (3ωo, 3ωo², ωo³) replaces β1..β3 "
+    "(Gao 2003)",
+)
+
+
+def observer_gains(
+    beta1: float, beta2: float, beta3: float, omega_o: float | None = None
+) -> tuple[float, float, float]:
+    """The β actually used [1/s, 1/s^2, 1/s^3]: Gao's bandwidth form if ``omega_o`` is given."""
+    if omega_o is not None:
+        return 3.0 * omega_o, 3.0 * omega_o**2, omega_o**3
+    return beta1, beta2, beta3
+
+
+class LesoGains(BaseModel):
+    """Base of a controller's ``Params`` that embeds the LESO: checks that the observer is stable.
+
+    Subclasses declare the fields ``b0``, ``beta1``, ``beta2``, ``beta3`` and ``omega_o``
+    (using ``*_FIELD`` above) in the order they want them listed.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _hurwitz(self):
+        b1, b2, b3 = observer_gains(self.beta1, self.beta2, self.beta3, self.omega_o)
+        if not b1 * b2 > b3:
+            raise ValueError(
+                f"LESO gains are not Hurwitz: beta1*beta2 = {b1 * b2:g} must exceed "
+                f"beta3 = {b3:g} (Routh criterion for s^3 + b1 s^2 + b2 s + b3)"
+            )
+        return self
+
+
+class LesoParams(LesoGains):
+    """Gains of the LESO alone (used by tests and by ``Leso.from_params``)."""
+
+    b0: float = Field(**B0_FIELD)
+    beta1: float = Field(**BETA1_FIELD)
+    beta2: float = Field(**BETA2_FIELD)
+    beta3: float = Field(**BETA3_FIELD)
+    omega_o: float | None = Field(None, **OMEGA_O_FIELD)
+
+
+#: Table 3 observer gains per joint kind.
+TABLE3_LESO = {
+    "shoulder": {"b0": B0_N_PER_V_S2, "beta1": 40.0, "beta2": 80.0, "beta3": 1600.0},
+    "elbow": {"b0": B0_N_PER_V_S2, "beta1": 43.0, "beta2": 85.0, "beta3": 2400.0},
+}
+
+
+def continuous_poles(beta1: float, beta2: float, beta3: float) -> list[complex]:
+    """Roots of s^3 + β1 s^2 + β2 s + β3 [1/s], sorted by real part (slowest last)."""
+    roots = np.roots([1.0, beta1, beta2, beta3])
+    return sorted((complex(r) for r in roots), key=lambda p: (p.real, p.imag))
+
+
+def damping_ratio(pole: complex) -> float:
+    """ζ = -Re p / |p| [-] (1 for a stable real pole)."""
+    mag = abs(pole)
+    return -pole.real / mag if mag > 0 else 1.0
+
+
+def describe_poles(beta1: float, beta2: float, beta3: float) -> str:
+    """One line: the LESO's continuous poles with damping ratios, flagging light damping."""
+    parts = []
+    flagged = False
+    for p in continuous_poles(beta1, beta2, beta3):
+        if p.imag < -1e-9:
+            continue  # print each conjugate pair once
+        zeta = damping_ratio(p)
+        if abs(p.imag) <= 1e-9:
+            parts.append(f"{p.real:.2f} (ζ={zeta:.3g})")
+        else:
+            parts.append(f"{p.real:.2f}±{p.imag:.2f}j (ζ={zeta:.3f})")
+            flagged = flagged or zeta < LIGHT_DAMPING_ZETA
+    text = f"LESO β=({beta1:g}, {beta2:g}, {beta3:g}) poles {', '.join(parts)} [1/s]"
+    if flagged:
+        text += f"; lightly damped (ζ < {LIGHT_DAMPING_ZETA})"
+    return text
+
+
+class Leso:
+    """The discretised LESO of Eq. 19: ``update(y, u)`` advances one sample of length dt [s].
+
+    State after an update: ``x1`` force [N], ``x2`` force rate [N/s], ``x3`` total disturbance
+    [N/s^2]. Pure-Python float arithmetic on the hot path.
+    """
+
+    __slots__ = ("b0", "beta", "dt", "_phi", "_gam", "x1", "x2", "x3")
+
+    def __init__(self, b0: float, beta1: float, beta2: float, beta3: float, dt: float) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"sample time dt must be positive and finite, got {dt!r}")
+        self.b0 = float(b0)
+        self.beta = (float(beta1), float(beta2), float(beta3))
+        self.dt = float(dt)
+        f = np.array([[-beta1, 1.0, 0.0], [-beta2, 0.0, 1.0], [-beta3, 0.0, 0.0]])
+        g = np.array([[0.0, beta1], [b0, beta2], [0.0, beta3]])  # columns: u, y
+        aug = np.zeros((5, 5))
+        aug[:3, :3] = f
+        aug[:3, 3:] = g
+        e = expm(aug * dt)
+        self._phi = tuple(float(v) for v in e[:3, :3].ravel())
+        self._gam = tuple(float(v) for v in e[:3, 3:].ravel())
+        self.x1 = self.x2 = self.x3 = 0.0
+
+    @classmethod
+    def from_params(cls, params: BaseModel, dt: float) -> Leso:
+        """A LESO from any ``Params`` carrying b0, beta1..3 and omega_o."""
+        b1, b2, b3 = observer_gains(params.beta1, params.beta2, params.beta3, params.omega_o)
+        return cls(params.b0, b1, b2, b3, dt)
+
+    def reset(self, y: float) -> None:
+        """Start at the measured force y [N] with zero rate and zero disturbance."""
+        self.x1 = float(y)
+        self.x2 = 0.0
+        self.x3 = 0.0
+
+    def update(self, y: float, u: float) -> None:
+        """Advance one sample: measurement y [N] now, voltage u [V] applied over the past sample."""
+        p11, p12, p13, p21, p22, p23, p31, p32, p33 = self._phi
+        gu1, gy1, gu2, gy2, gu3, gy3 = self._gam
+        x1 = self.x1
+        x2 = self.x2
+        x3 = self.x3
+        self.x1 = p11 * x1 + p12 * x2 + p13 * x3 + gu1 * u + gy1 * y
+        self.x2 = p21 * x1 + p22 * x2 + p23 * x3 + gu2 * u + gy2 * y
+        self.x3 = p31 * x1 + p32 * x2 + p33 * x3 + gu3 * u + gy3 * y
+
+    def continuous_poles(self) -> list[complex]:
+        """Poles of the continuous observer [1/s]."""
+        return continuous_poles(*self.beta)
+
+    def discrete_poles(self) -> list[complex]:
+        """Eigenvalues of the sampled transition matrix Φ [-], sorted like ``continuous_poles``."""
+        phi = np.array(self._phi).reshape(3, 3)
+        z = np.linalg.eigvals(phi)
+        # order by the continuous pole they come from: log z / T
+        return sorted(
+            (complex(v) for v in z),
+            key=lambda v: ((cmath.log(v) / self.dt).real, (cmath.log(v) / self.dt).imag),
+        )
+
+    def describe(self) -> str:
+        """One line: continuous poles, damping, and the largest discrete pole magnitude."""
+        zmax = max(abs(z) for z in self.discrete_poles())
+        return f"{describe_poles(*self.beta)}; max |z| = {zmax:.5f} at T = {self.dt:g} s"

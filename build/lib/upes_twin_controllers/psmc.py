@@ -1,0 +1,162 @@
+"""Kikuuwe's original proxy-based sliding mode control (PSMC) acting on the measured force.
+
+Kikuuwe, Yasukouchi, Fujimoto, Yamamoto, "Proxy-based sliding mode control: a safer extension of
+PID position control", IEEE T-RO 26(4), 2010 (the paper's reference 18), translated from
+position to force: the "position" q is the measured cable force y [N], the proxy p [N] is a
+massless virtual object tied to q by a PID coupling and driven towards the sliding surface
+
+    s = (pd - p) + H (ṗd - ṗ) = 0,                 pd = xd, ṗd = vd,
+
+by a force bounded by the actuator range. Continuous time: with a = ∫ (p - q) dt,
+
+    f = K (p - q) + B (ṗ - q̇) + L a  ∈  [0, F_max] with f = F_max if s > 0, 0 if s < 0,
+    u = f.
+
+No observer, no model. Units: K [V/N], B [V s/N], L [V/(N s)] (the PID gains), H [s] (time
+constant of the return along the sliding surface), F_max [V].
+
+Discrete algorithm (Kikuuwe 2010's closed form, his Eq. 30 family; derived again here). Backward
+Euler on a: p_k - q_k = ∇a_k / T, ṗ_k - q̇_k = ∇²a_k / T². Both the coupling force f_k and s_k are
+affine in a_k (f increasing, s decreasing), so the inclusion f_k ∈ F SGN(s_k) has one solution:
+
+    σ_k  = pd_k - q_k + H (ṗd_k - ∇q_k / T)
+    f*_k = (B + K T + L T²)/(H + T) σ_k + (K H + L H T - B)/(T (H + T)) ∇a_{k-1} + L a_{k-1}
+           (the f_k that puts the proxy on the sliding surface, s_k = 0)
+    f_k  = min(max(f*_k, 0), F_max)
+    a_k  = ((2B + K T) a_{k-1} - B a_{k-2} + T² f_k) / (B + K T + L T²)
+    u_k  = f_k,   p_k = q_k + (a_k - a_{k-1}) / T,
+
+with ∇a_{k-1} = a_{k-1} - a_{k-2}, ∇q_k = q_k - q_{k-1}. While f is not saturated the proxy rides
+the sliding surface (it stays on pd when it starts there) and the controller is exactly the PID
+K, B, L on the force error; when the regulator saturates the proxy lags and returns to the target
+with the first-order time constant H, without overshoot.
+
+One change from Kikuuwe: his bound is symmetric, |f| ≤ F, for a bidirectional motor. The regulator
+only takes 0-10 V, so the bound here is the regulator's range [0, F_max]: the proxy sees the same
+limit as the actuator and the integral a cannot charge beyond it.
+
+Defaults: Table 7's PID read in the LabVIEW convention (``upes_twin_controllers.pid``):
+K = Kc, L = Kc/Ti,
+B = Kc Td with Ti, Td converted from minutes (shoulder K = 0.0123, L = 0.108, B = 7.4e-5; elbow
+K = 0.0104, L = 0.0867, B = 6.2e-4); F_max = 10 V (the regulator's range); H = 0.5 s, chosen on
+the nominal test plant (not from a source). While f is unsaturated PSMC is Table 7's PID, whose
+loop on this plant is lightly damped (poles -0.31 ± 4.63j shoulder); so a quick return H only
+helps if it is slow against that mode. Undershoot after the 260 -> 100 N jump of Eq. 39
+(shoulder / elbow): H = 0.1 s 48 / 51 N (PID alone: 48 / 53 N), 0.2 s 40 / 48 N, 0.5 s 24 / 12 N,
+1 s 5 / 0.7 N; the ramp tracking (5.5 / 6.9 N max error at 260 N) does not depend on H. 0.5 s
+halves the PID's undershoot; the proxy returns with a 0.5 s time constant.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from upes_twin.control.controller import VOLTAGE_MAX_V
+from upes_twin_controllers.pid import TABLE7, labview_to_parallel
+
+#: Time constant of the proxy's return along the sliding surface [s] (default, not from a source).
+H_DEFAULT_S = 0.5
+
+
+def _defaults(kind: str) -> dict[str, float]:
+    k, l_gain, b = labview_to_parallel(*TABLE7[kind])
+    return {"K": k, "B": b, "L": l_gain, "H": H_DEFAULT_S, "F_max": VOLTAGE_MAX_V}
+
+
+class Psmc:
+    """Kikuuwe's proxy-based sliding mode control (PID coupling) on the measured force."""
+
+    class Params(BaseModel):
+        """PSMC gains (Kikuuwe 2010's K, B, L, H, F)."""
+
+        model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+        K: float = Field(
+            gt=0, description="proportional gain of the coupling [V/N]; Table 7 Kc (LabVIEW)"
+        )
+        B: float = Field(
+            ge=0,
+            description="derivative gain of the coupling [V s/N]; Table 7 Kc*Td (Td in min x 60)",
+        )
+        L: float = Field(
+            ge=0,
+            description="integral gain of the coupling [V/(N s)]; Table 7 Kc/Ti (Ti in min x 60)",
+        )
+        H: float = Field(
+            ge=0,
+            description="time constant of the return to the sliding surface "
+            "[s]; chosen (0.5 s), see module doc",
+        )
+        F_max: float = Field(
+            gt=0,
+            le=VOLTAGE_MAX_V,
+            description="upper bound of the coupling force [V]; the regulator's range (10 V)",
+        )
+
+    DEFAULTS: ClassVar = {kind: _defaults(kind) for kind in ("shoulder", "elbow")}
+    SIGNALS: ClassVar = ("proxy", "coupling", "integral_term")
+
+    def configure(self, params: Params, dt: float) -> None:
+        """Gains from ``params``; precompute the closed-form coefficients at ``dt`` [s]."""
+        self.params = params
+        t = float(dt)
+        self.dt = t
+        k, b, l_gain, h = params.K, params.B, params.L, params.H
+        m = b + k * t + l_gain * t * t
+        self._h = h
+        self._inv_t = 1.0 / t
+        self._c_sigma = m / (h + t)
+        self._c_da = (k * h + l_gain * h * t - b) / (t * (h + t))
+        self._l = l_gain
+        self._a1 = (2.0 * b + k * t) / m
+        self._a2 = -b / m
+        self._af = t * t / m
+        self._f_max = params.F_max
+        self.reset()
+
+    def reset(self) -> None:
+        """Proxy at the first measurement, zero integral."""
+        self._first = True
+        self._q_prev = 0.0
+        self._a = 0.0  # a_{k-1}
+        self._a_prev = 0.0  # a_{k-2}
+        self._p = 0.0
+        self._f = 0.0
+
+    def update(self, t: float, y: float, xd: float, vd: float, ad: float) -> float:
+        """Regulator voltage [V] from the measured force y [N] and the reference xd, vd."""
+        if self._first:
+            self._first = False
+            self._q_prev = y
+        a1 = self._a
+        a2 = self._a_prev
+        sigma = xd - y + self._h * (vd - (y - self._q_prev) * self._inv_t)
+        f = self._c_sigma * sigma + self._c_da * (a1 - a2) + self._l * a1
+        f_max = self._f_max
+        # lower bound 0 V; not (f > 0) also maps NaN to 0 V
+        f = 0.0 if not f > 0.0 else (f_max if f > f_max else f)
+        a = self._a1 * a1 + self._a2 * a2 + self._af * f
+        self._a_prev = a1
+        self._a = a
+        self._q_prev = y
+        self._p = y + (a - a1) * self._inv_t
+        self._f = f
+        return f  # already in [0, F_max], F_max <= 10 V
+
+    def signals(self) -> tuple[float, ...]:
+        """(proxy p [N], coupling force f [V], integral term L a [V])."""
+        return (self._p, self._f, self._l * self._a)
+
+    @staticmethod
+    def describe(params: Params) -> str:
+        """The equivalent LabVIEW PID and the return time constant."""
+        ti = params.K / params.L / 60.0 if params.L > 0 else float("inf")
+        td = params.B / params.K / 60.0
+        return (
+            f"PID coupling K = {params.K:.4g} V/N, L = {params.L:.4g} V/(N s), "
+            f"B = {params.B:.4g} V s/N (LabVIEW Kc = {params.K:.4g}, Ti = {ti:.4g} min, "
+            f"Td = {td:.4g} min); return time constant H = {params.H:g} s; "
+            f"0 ≤ f ≤ F_max = {params.F_max:g} V"
+        )

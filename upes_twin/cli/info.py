@@ -1,0 +1,93 @@
+"""The commands that inspect rather than simulate: list, describe, params, bench, replay."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from upes_twin.cli.common import check_writable, json_out
+from upes_twin.errors import ConfigError
+from upes_twin.files import atomic_write
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from upes_twin.control import controller
+    from upes_twin.sim.scenario import bundled, load_scenario
+
+    print("Bundled scenarios:")
+    for name in bundled():
+        scn, _ = load_scenario(name)
+        print(f"  {name:<26} {scn.description}")
+    print("\nInstalled controllers (upes-twin describe NAME for parameters):")
+    for name in controller.available():
+        cls = controller.controller_class(name)
+        doc = (cls.__doc__ or "").strip().splitlines()
+        print(f"  {name:<12} {doc[0] if doc else ''}")
+        for kind, gains in cls.DEFAULTS.items():
+            print(f"    {kind:<9} " + ", ".join(f"{k}={v}" for k, v in gains.items()))
+    return 0
+
+
+def cmd_describe(args: argparse.Namespace) -> int:
+    from upes_twin.control import controller
+
+    print(controller.describe(args.controller))
+    return 0
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from upes_twin.params import load_params, to_toml
+
+    text = to_toml(load_params(args.params))
+    if args.out:
+        atomic_write(Path(args.out), text)
+        print(f"wrote {args.out}")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from upes_twin.sim.bench import bench, bench_table
+
+    check_writable(args.json)
+    result = bench(duration_s=args.duration, max_processes=args.jobs)
+    print(bench_table(result))
+    json_out(args.json, result)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from upes_twin.viewer.recording import replay
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise ConfigError(f"{path}: file not found")
+    return replay(path, web=args.web) or 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """Register list, describe, params, bench and replay."""
+    p = sub.add_parser("list", help="bundled scenarios and installed controllers")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("describe", help="a controller's parameters, defaults and analysis")
+    p.add_argument("controller")
+    p.set_defaults(func=cmd_describe)
+
+    p = sub.add_parser("params", help="write the parameter file with units and sources")
+    p.add_argument("--params", help="start from this parameter file instead of the defaults")
+    p.add_argument("--out", help="write to this file instead of stdout")
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser("bench", help="cost of the twin against bare MuJoCo stepping")
+    p.add_argument("--json", help="write the measurements to this JSON file")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
+    p.add_argument("--jobs", type=int, help="largest number of processes for the batch speed-up")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("replay", help="open a recording in the Rerun viewer")
+    p.add_argument("file", help=".rrd file")
+    p.add_argument("--web", action="store_true", help="serve the web viewer on localhost")
+    p.set_defaults(func=cmd_replay)
