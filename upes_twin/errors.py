@@ -22,3 +22,25 @@ def format_validation_error(err: ValidationError, source: str = "") -> str:
     tail = f"; and {more} more error(s)" if more else ""
     prefix = f"{source}: " if source else ""
     return f"{prefix}{loc}: {msg}{got_txt}{tail}"
+
+
+class ControllerFailure(RuntimeError):
+    """A controller plugin raised during a run: which controller, on which joint, at what time.
+
+    ``str()`` is the one line the command prints; ``cause`` keeps the original exception (its
+    traceback is shown with ``--debug``).
+    """
+
+    def __init__(self, controller: str, joint: str, t_s: float, cause: BaseException) -> None:
+        self.controller, self.joint, self.t_s, self.cause = controller, joint, t_s, cause
+        super().__init__(controller, joint, t_s, cause)
+
+    def __str__(self) -> str:
+        import traceback
+
+        frames = traceback.extract_tb(self.cause.__traceback__)
+        where = f" ({frames[-1].filename}:{frames[-1].lineno})" if frames else ""
+        return (
+            f"controller {self.controller!r} on {self.joint} failed at t = {self.t_s:.3f} s: "
+            f"{type(self.cause).__name__}: {self.cause}{where}"
+        )

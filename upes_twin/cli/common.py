@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -18,17 +19,37 @@ def json_out(path: str | None, data: Any) -> None:
         print(f"wrote {path}")
 
 
-def check_writable(*paths: str | None) -> None:
-    """Fail before any run if an output path cannot be written (a directory, no parent...)."""
+def check_writable(*paths: str | Path | None, directory: bool = False) -> None:
+    """Fail before any work starts if an output path cannot be written.
+
+    Each path is a file to be written (or, with ``directory=True``, a folder to write into). Its
+    missing parent folders are created, and a probe file is written and removed in the folder
+    that will hold it, so a parent that is a file, a read-only filesystem or a folder that cannot
+    be created is reported now, as one ConfigError naming the path and the reason, not after
+    minutes of simulation.
+    """
     for p in paths:
         if not p:
             continue
         path = Path(p)
-        if path.is_dir():
-            raise ConfigError(f"{p}: is a directory, expected a file path")
-        parent = path.parent if str(path.parent) else Path(".")
-        if parent.exists() and not os.access(parent, os.W_OK):
-            raise ConfigError(f"{p}: directory {parent} is not writable")
+        if directory:
+            if path.exists() and not path.is_dir():
+                raise ConfigError(f"{p}: exists and is not a directory")
+            folder = path
+        else:
+            if path.is_dir():
+                raise ConfigError(f"{p}: is a directory, expected a file path")
+            folder = path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, probe = tempfile.mkstemp(prefix=".upes-twin-probe-", dir=folder)
+            os.close(fd)
+            os.unlink(probe)
+        except OSError as err:
+            reason = err.strerror or str(err)
+            if isinstance(err, (FileExistsError, NotADirectoryError)):
+                reason = "a parent is a file, not a directory"
+            raise ConfigError(f"{p}: cannot write there ({reason})") from None
 
 
 def safe_name(name: str) -> str:
