@@ -56,7 +56,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from upes_twin.experiments.report import reproduction_tables
     from upes_twin.experiments.reproduce import reproduce
 
-    check_writable(args.json)
+    check_writable(args.json, args.markdown)
     out_dir = Path(args.out) if args.out else None
     report = reproduce(out_dir, args.jobs, progress=not args.quiet, assist=not args.no_assist)
     print(reproduction_tables(report))
@@ -65,6 +65,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         atomic_write(out_dir / "report.json", json.dumps(report, indent=2) + "\n")
         atomic_write(out_dir / "report.txt", reproduction_tables(report) + "\n")
         print(f"wrote {out_dir}/report.json, report.txt and one .rrd per experiment")
+    if args.markdown:
+        from upes_twin.experiments.reproduction_doc import write_markdown
+
+        write_markdown(report, Path(args.markdown))
+        print(f"wrote {args.markdown}")
     return 0
 
 
@@ -82,6 +87,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("reproduce", help="Tables 4 and 6 and the jump tests, paper vs twin")
     p.add_argument("--json", help="write the report (JSON) to this file")
+    p.add_argument("--markdown", help="write the report as Markdown (docs/reproduction.md)")
     p.add_argument("--out", help="directory for report.json, report.txt and the .rrd files")
     p.add_argument("--jobs", type=int, help="worker processes (default: one per core)")
     p.add_argument(
