@@ -1,20 +1,9 @@
 """Standard linear ADRC (Gao 2003): the LESO of Eq. 19 plus a PD law on the estimated state.
 
-    u = (kp_c (xd - x̂1) + kd_c (vd - x̂2) + ad - x̂3) / b0,   kp_c = ωc², kd_c = 2 ωc,
-
-clamped to [0, 10] V. With a perfect observer the error obeys ë + 2ωc ė + ωc² e = 0: a double pole
-at -ωc (Gao's bandwidth parameterisation of the controller). The observer is the same exact-ZOH
-LESO as IPSMC-LESO (see ``upes_twin_controllers.leso``), fed the voltage actually applied.
-
-Default ωc: 16 rad/s for the shoulder and 30 rad/s for the elbow, i.e. about sqrt(kp) of Table 3's
-IPSMC-LESO coupling (sqrt(270) = 16.4, sqrt(900) = 30), so the two controllers have comparable
-small-signal bandwidth; ADRC is critically damped where IPSMC-LESO's coupling has
-ζ = (kd + λ)/(2 sqrt(kp)) = 0.38 and 0.22. Not from the paper: a comparison baseline.
-
-Sampling limit (measured on the nominal test plant at 200 Hz, 260 N quintic): with the
-bandwidth-form LESO the closed loop is stable up to ωo = 200 rad/s (shoulder) and 250 rad/s
-(elbow) and oscillates at 250 and 300 rad/s. Max error on that ramp: 2.5 / 1.1 N with Table 3's
-β (shoulder / elbow), smallest near ωo = 60-80 rad/s (0.08 / 0.04 N).
+u = (ωc² (xd - x̂1) + 2ωc (vd - x̂2) + ad - x̂3) / b0 [V], clamped to 0-10 V: with a perfect
+observer a double pole at -ωc [rad/s]. Default ωc about sqrt(kp) of Table 3 (16 and 30 rad/s),
+so it compares with IPSMC-LESO at similar bandwidth; not from the paper, a baseline. Measurements:
+docs/controllers.md, "ADRC".
 """
 
 from __future__ import annotations

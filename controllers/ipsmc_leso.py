@@ -1,49 +1,11 @@
 """IPSMC-LESO of Chu et al. 2022 (Section 4.2, Eqs. 29-35), the massless proxy solved implicitly.
 
-Read literally at 200 Hz, Eqs. 34-35 fail twice: the explicit-Euler update of the proxy (Eq. 34,
-ẋp = -(kp/kd) xp + ...) has the factor 1 - T kp/kd = -2.0 (shoulder) and -3.3 (elbow) per sample,
-so it diverges, and σ sgn(ψ) in Eq. 35 makes the voltage switch by ±σ/b0 = ±5 V every sample.
-The paper's reference 18 (Kikuuwe, Yasukouchi, Fujimoto, Yamamoto, IEEE T-RO 26(4), 2010)
-implements the massless proxy by solving its sliding condition implicitly (backward Euler) each
-sample, where the set-valued SGN turns into a saturation in closed form. That is what this module
-does (/work/shared/MODELING.md, "The proxy law").
-
-Derivation. The LESO gives x̂q = x̂1 and ẋq = x̂2. With m_pm = 0, Eq. 33 is the inclusion
-
-    0 ∈ σ SGN(s_p) - kp (xp - x̂q) - kd (ẋp - ẋq),   s_p = ẋd - ẋp + λ (xd - xp)     (Eq. 29)
-
-with SGN(0) = [-1, 1]. Backward Euler over one sample T, unknown v := ẋp = (xp_k - xp_{k-1}) / T:
-
-    f(v) = (kp T + kd) v + kp (xp_{k-1} - x̂q) - kd ẋq                (coupling force, increasing)
-    s(v) = ẋd + λ (xd - xp_{k-1}) - (1 + λT) v                        (sliding variable, decreasing)
-
-and the inclusion reads f(v) ∈ σ SGN(s(v)). As f increases and s decreases strictly in v, it has
-exactly one solution: let v* = (ẋd + λ (xd - xp_{k-1})) / (1 + λT) be the velocity that puts the
-proxy on the sliding surface (s(v*) = 0) and f* = f(v*). If |f*| ≤ σ, v = v* and f = f* (the SGN
-set contains f*/σ). Otherwise the proxy cannot reach the surface: f = σ sign(f*) and v solves
-f(v) = f, which lies on the same side of v* as f* and so has sign(s(v)) = sign(f*), as required. So
-
-    f = min(max(f*, -σ), σ),   v = (f - kp (xp_{k-1} - x̂q) + kd ẋq) / (kp T + kd),
-    xp_k = xp_{k-1} + T v.
-
-By construction f = kp (xp_k - x̂q) + kd (ẋp - ẋq) (Eq. 34 rearranged), so σ sgn(ψ) in Eq. 35 is
-this coupling force, and the regulator voltage is
-
-    u = (1/b0) [ -x̂3 + λ (ẋd - x̂2) + ẍd + f ],   clamped to [0, 10] V.
-
-Behaviour: for small errors (|f*| ≤ σ) the proxy rides the sliding surface (xp → xd at rate λ) and
-the joint sees the PD coupling; with a perfect observer the error e = xd - x obeys
-ë + (kd + λ) ė + kp e = 0 when xp = xd, i.e. ωn = sqrt(kp), 2ζωn = kd + λ. For large errors f
-saturates at ±σ, the proxy lags the sliding surface and returns to it overdamped, without
-overshoot. The voltage is continuous in the state: no chattering.
-
-Measured on the nominal test plant (tests/plant.py, 200 Hz): max error 1.3 N (shoulder) and
-0.6 N (elbow) on the 260 N quintic of Eq. 38; with the bandwidth-form LESO (``omega_o``) the loop
-is stable up to ωo = 160 rad/s and oscillates from 180 rad/s (ωo T ≈ 0.9).
-
-Order within a sample: LESO update with the current measurement and the voltage applied over the
-past sample, then the proxy, then u. On the first sample after ``reset()`` the LESO starts at
-(y, 0, 0) and the proxy at xd.
+Eqs. 34-35 read literally diverge (explicit Euler) and chatter (σ sgn(ψ) switches ±5 V) at
+200 Hz; as the paper's reference 18 (Kikuuwe et al., IEEE T-RO 26(4), 2010) does, the proxy's
+sliding condition is solved by backward Euler each sample, which turns sgn into a saturation of
+the coupling force f [N/s^2] at ±σ. The voltage is u = (-x̂3 + λ(ẋd - x̂2) + ẍd + f) / b0 [V],
+clamped to 0-10 V. Why: docs/modeling.md, "The proxy law"; the derivation and measured
+behaviour: docs/controllers.md, "IPSMC-LESO".
 """
 
 from __future__ import annotations

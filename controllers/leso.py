@@ -1,38 +1,11 @@
 """Third-order linear extended state observer (LESO) of Eq. 19, discretised exactly (ZOH).
 
-Continuous observer (Chu et al. 2022, Eq. 19), states force x1 [N], its rate x2 [N/s] and the total
-disturbance x3 [N/s^2], input b0*u with u the applied regulator voltage [V]::
-
-    x̂' = (A - L C) x̂ + B b0 u + L y,   A = [[0,1,0],[0,0,1],[0,0,0]], B = [0,1,0]^T, C = [1,0,0],
-    L = [β1, β2, β3]^T,
-
-characteristic polynomial s^3 + β1 s^2 + β2 s + β3 (Hurwitz iff all β > 0 and β1 β2 > β3).
-``omega_o`` selects Gao's bandwidth form β = (3ωo, 3ωo², ωo³): a triple pole at -ωo.
-
-Discretisation: exact zero-order hold of the whole observer. Over one sample of length T the
-input u and the measurement y are held constant, so
-
-    x̂_k = Φ x̂_{k-1} + Γu u_{k-1} + Γy y_k,   Φ = exp((A - LC) T),
-    [Γu Γy] = ∫_0^T exp((A - LC) τ) dτ [B b0, L],
-
-computed once in ``configure`` with ``scipy.linalg.expm`` of the augmented matrix and stored as
-Python floats. u_{k-1} is the voltage actually applied over the past sample (after the 0-10 V
-clamp); y is held at its newest sample y_k (the current-estimator choice: it removes the one-sample
-lag of holding y_{k-1}; the poles are those of Φ either way). The discrete poles are exactly
-exp(p_i T) of the continuous poles p_i, so the observer is stable for every Hurwitz β and every T,
-and its damping is the designed one.
-
-What not to do: explicit Euler, Φ_E = I + T (A - LC), has poles 1 + p_i T. At 200 Hz with
-Table 3's β it is still stable, but only just and less damped than designed: the lightly damped
-pair maps to |z| = 0.99801 (shoulder) and 0.99904 (elbow) instead of exp(Re p T) = 0.99750 and
-0.99833, i.e. an equivalent decay rate of 0.40 1/s instead of 0.50 (shoulder) and 0.19 instead of
-0.33 (elbow). In bandwidth form Euler's triple pole is 1 - ωo T: it rings at the Nyquist
-frequency for ωo > 1/T = 200 rad/s and is unstable for ωo > 2/T = 400 rad/s, while the exact map
-is stable for every ωo. The exact map costs 15 multiply-adds per sample.
-
-Table 3's β are not in bandwidth form: their poles are about -39.0, -0.50 ± 6.39j (shoulder) and
--42.3, -0.33 ± 7.52j (elbow), damping ratio 0.078 and 0.044 — stable but lightly damped (see
-``describe_poles``). /work/shared/MODELING.md, "The LESO gains of Table 3".
+States: force x1 [N], its rate x2 [N/s] and the total disturbance x3 [N/s^2]; input b0 u with u
+the applied regulator voltage [V]. ``omega_o`` selects Gao 2003's bandwidth form
+β = (3ωo, 3ωo², ωo³). The zero-order-hold matrices are computed once in ``configure``, so the
+discrete poles are exactly exp(p T) of the continuous ones. Table 3's β are lightly damped
+(``describe_poles``). Derivation and the comparison with explicit Euler: docs/controllers.md,
+"The LESO"; Table 3's poles: docs/modeling.md, "The LESO gains".
 """
 
 from __future__ import annotations

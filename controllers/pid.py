@@ -1,39 +1,11 @@
 """PID of Table 7 in the convention of NI LabVIEW's PID.vi (Kc, Ti and Td in minutes), or parallel.
 
-``form = "labview"`` (default) follows the PID algorithm National Instruments documents for its
-PID VIs (chapter "PID Algorithms" of the PID Control Toolkit user manuals; wording quoted here from
-the LabWindows/CVI PID Control Toolkit User Manual, NI 371685C-01, ch. 2, which describes the same
-"fast (positional)" algorithm; in LabVIEW the PID gains cluster of PID.vi holds proportional gain
-Kc, integral time Ti and derivative time Td): e = SP - PV, proportional action Kc e, trapezoidal
-integration (Kc/Ti) Σ (e_i + e_{i-1})/2 Δt, "partial derivative action" on the process variable
-only, -Kc (Td/Δt)(PV_k - PV_{k-1}), to avoid derivative kick, the output limited to its range, and
-"The Ti and Td parameters are specified in minutes". The paper ran its controllers in LabVIEW on a
-myRIO-1900, so Table 7's Kp, KI, KD are read as Kc [V/N], Ti [min], Td [min]:
-
-    u = Kc [ e + (1/(60 Ti)) ∫ e dt - 60 Td dy/dt ].
-
-``form = "parallel"`` reads the same three numbers as u = Kp e + Ki ∫ e dt - Kd dy/dt with
-Kp [V/N], Ki [V/(N s)], Kd [V s/N]. On the nominal test plant (82 N/V, ωn = 3.5 rad/s): the
-LabVIEW reading tracks the 260 N quintic within 5.5 N (shoulder) / 6.9 N (elbow) and undershoots
-by 48 / 53 N after the 260 -> 100 N jump, as the paper's Figs. 14-15 describe; its closed loop is
-lightly damped (poles -0.31 ± 4.63j, -5.05 for the shoulder). The parallel reading is stable on
-this plant (poles -2.81 ± 4.04j, -0.079; MODELING.md expected it unstable on the twin) but its
-integral, Ki = 0.0019 instead of 0.108 V/(N s), is far too slow: it lags the ramp by about 100 N.
-That is why the LabVIEW convention is taken as the right reading (/work/shared/MODELING.md,
-"The PID of Table 7").
-
-Anti-windup: integrator clamping. NI's manual says only that the VIs use "an integral sum
-correction algorithm that facilitates anti-windup"; an NI forum thread ("Bug in NI PID VI?",
-forums.ni.com, 2017) describes its effect as "the accumulated error is set so that the sum of the
-integral and proportional action do not exceed the control limits". This module does that: after
-each trapezoidal update, if P + I + D leaves 0-10 V the integral term is reset to the value that
-puts the output exactly on the limit. The integrator so holds no charge beyond the limit and the
-output leaves saturation on the sample the error changes sign. Known side effect (the one the
-forum thread reports): while the proportional action alone exceeds the range, the integral is
-pushed the other way and has to recover as the error shrinks.
-
-Discretisation: positional form at the control sample T; the derivative is the backward difference
-of the measurement (no filter: Table 7's Td is tiny), with y_{-1} = y_0 on the first sample.
+``form = "labview"`` (default): u = Kc [e + (1/(60 Ti)) ∫ e dt - 60 Td dy/dt] with Kc [V/N],
+Ti and Td [min], trapezoidal integral, derivative on the measurement, output 0-10 V with
+integrator clamping (anti-windup). ``form = "parallel"``: u = Kp e + Ki ∫ e dt - Kd dy/dt with
+Kp [V/N], Ki [V/(N s)], Kd [V s/N]. Why the LabVIEW reading: docs/modeling.md, "The PID of
+Table 7"; NI's algorithm, the anti-windup and the measurements: docs/controllers.md, "PID
+(Table 7)".
 """
 
 from __future__ import annotations

@@ -1,50 +1,11 @@
 """Kikuuwe's original proxy-based sliding mode control (PSMC) acting on the measured force.
 
-Kikuuwe, Yasukouchi, Fujimoto, Yamamoto, "Proxy-based sliding mode control: a safer extension of
-PID position control", IEEE T-RO 26(4), 2010 (the paper's reference 18), translated from
-position to force: the "position" q is the measured cable force y [N], the proxy p [N] is a
-massless virtual object tied to q by a PID coupling and driven towards the sliding surface
-
-    s = (pd - p) + H (ṗd - ṗ) = 0,                 pd = xd, ṗd = vd,
-
-by a force bounded by the actuator range. Continuous time: with a = ∫ (p - q) dt,
-
-    f = K (p - q) + B (ṗ - q̇) + L a  ∈  [0, F_max] with f = F_max if s > 0, 0 if s < 0,
-    u = f.
-
-No observer, no model. Units: K [V/N], B [V s/N], L [V/(N s)] (the PID gains), H [s] (time
-constant of the return along the sliding surface), F_max [V].
-
-Discrete algorithm (Kikuuwe 2010's closed form, his Eq. 30 family; derived again here). Backward
-Euler on a: p_k - q_k = ∇a_k / T, ṗ_k - q̇_k = ∇²a_k / T². Both the coupling force f_k and s_k are
-affine in a_k (f increasing, s decreasing), so the inclusion f_k ∈ F SGN(s_k) has one solution:
-
-    σ_k  = pd_k - q_k + H (ṗd_k - ∇q_k / T)
-    f*_k = (B + K T + L T²)/(H + T) σ_k + (K H + L H T - B)/(T (H + T)) ∇a_{k-1} + L a_{k-1}
-           (the f_k that puts the proxy on the sliding surface, s_k = 0)
-    f_k  = min(max(f*_k, 0), F_max)
-    a_k  = ((2B + K T) a_{k-1} - B a_{k-2} + T² f_k) / (B + K T + L T²)
-    u_k  = f_k,   p_k = q_k + (a_k - a_{k-1}) / T,
-
-with ∇a_{k-1} = a_{k-1} - a_{k-2}, ∇q_k = q_k - q_{k-1}. While f is not saturated the proxy rides
-the sliding surface (it stays on pd when it starts there) and the controller is exactly the PID
-K, B, L on the force error; when the regulator saturates the proxy lags and returns to the target
-with the first-order time constant H, without overshoot.
-
-One change from Kikuuwe: his bound is symmetric, |f| ≤ F, for a bidirectional motor. The regulator
-only takes 0-10 V, so the bound here is the regulator's range [0, F_max]: the proxy sees the same
-limit as the actuator and the integral a cannot charge beyond it.
-
-Defaults: Table 7's PID read in the LabVIEW convention (``upes_twin_controllers.pid``):
-K = Kc, L = Kc/Ti,
-B = Kc Td with Ti, Td converted from minutes (shoulder K = 0.0123, L = 0.108, B = 7.4e-5; elbow
-K = 0.0104, L = 0.0867, B = 6.2e-4); F_max = 10 V (the regulator's range); H = 0.5 s, chosen on
-the nominal test plant (not from a source). While f is unsaturated PSMC is Table 7's PID, whose
-loop on this plant is lightly damped (poles -0.31 ± 4.63j shoulder); so a quick return H only
-helps if it is slow against that mode. Undershoot after the 260 -> 100 N jump of Eq. 39
-(shoulder / elbow): H = 0.1 s 48 / 51 N (PID alone: 48 / 53 N), 0.2 s 40 / 48 N, 0.5 s 24 / 12 N,
-1 s 5 / 0.7 N; the ramp tracking (5.5 / 6.9 N max error at 260 N) does not depend on H. 0.5 s
-halves the PID's undershoot; the proxy returns with a 0.5 s time constant.
+Kikuuwe, Yasukouchi, Fujimoto, Yamamoto, IEEE T-RO 26(4), 2010 (the paper's reference 18),
+translated from position to force: the proxy p [N] is tied to the measured cable force y [N] by a
+PID coupling (K [V/N], B [V s/N], L [V/(N s)]) and returns to the sliding surface with the time
+constant H [s]; the coupling force is the voltage, bounded to the regulator's [0, F_max] V. No
+observer, no model. Defaults: Table 7's PID in the LabVIEW convention and H = 0.5 s (chosen, no
+source). The closed-form discrete algorithm and the H sweep: docs/controllers.md, "PSMC".
 """
 
 from __future__ import annotations

@@ -1,33 +1,11 @@
 """sEMG gesture recogniser as an intent source: a synthetic Myo-like forearm, time-domain features
 and a linear discriminant, so recognition errors reach the mode manager as on the device.
 
-Signal (:class:`SyntheticForearm`): 8 bipolar electrodes equally spaced around the forearm, 200 Hz,
-8-bit signed samples like the Myo armband's raw EMG (paper Table 2). Each gesture activates the
-muscles under some electrodes: a sum of von Mises bumps over the electrode angle (flexors on the
-palm side near pi/2, extensors near 3 pi/2; :data:`PATTERNS`). Per channel the signal is
-band-limited Gaussian noise (Butterworth 20-95 Hz, the band left at 200 Hz sampling) whose rms
-follows the activation through a first-order muscle activation lag, plus amplifier noise, then
-rounded and clipped to int8. Realism enough for errors: per wearer, electrode gains and the
-patterns vary; per repetition, effort and the armband's angle vary (lognormal effort, Gaussian
-rotation); within a hold each channel fluctuates (a lognormal Ornstein-Uhlenbeck factor);
-gestures with neighbouring patterns (wave out and fingers spread; wave in and pinch; pinch and
-rest) overlap. Seeded test sessions give 95-99 % window accuracy, not 100 %.
-
-Recogniser (Hudgins, Parker & Scott, IEEE TBME 40(1):82-94, 1993): over sliding windows (200 ms,
-stepped by 50 ms) the per-channel mean absolute value, waveform length, zero crossings and slope
-sign changes (the last two with a noise threshold), 32 features; MAV and WL enter as log(1 + .),
-a common transform that makes their class distributions closer to the Gaussian LDA assumes. The
-classifier is linear discriminant analysis with a pooled, slightly shrunk covariance on
-standardised features (:class:`Lda`, numpy only). It is trained at ``reset`` on a calibration
-session the wearer performs (each gesture held several times), as a Myo is calibrated per wearer
-and session; :func:`evaluate_recognizer` tests it on a second session (:func:`confusion_matrix`,
-:func:`format_confusion`).
-
-Debouncing: the recogniser requests a mode when the majority vote over the last ``vote_windows``
-decisions (a strict majority, else the previous vote stands) changes to a gesture that maps to a
-mode; holding a gesture gives one request, "rest" none. With 5 votes of 200 ms windows stepped by
-50 ms a request comes about 0.2-0.3 s after the gesture starts; an isolated wrong window never
-changes the mode, three of five do: as on the device, a misrecognised gesture changes the mode.
+8 channels at 200 Hz, 8-bit samples like the Myo armband (paper Table 2); features after Hudgins,
+Parker & Scott, IEEE TBME 40(1):82-94, 1993 (MAV, WL, ZC, SSC over 200 ms windows stepped by
+50 ms); an LDA trained per wearer at ``reset``; a majority vote over the last windows requests a
+mode. The signal model, the recogniser and the debouncing: docs/controllers.md, "The sEMG intent
+source".
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Regulator (Eq. 13 with the static gain written out): p'' + 2ζωn p' + ωn² p =
 u [V], p the PMA gauge pressure [Pa], K = 0.6 bar/V (FESTO VPPM 0-10 V -> 0-6 bar), ωn = 3.5 rad/s,
 ζ = 0.8. Cable force F = A p with the effective area A = 1.37e-3 m² (PMA near 10 % contraction),
 so F/u = A K = 82.2 N/V at steady state and b = ωn² A K = 1007 N/(V s²) ≈ b0 = 1000
-(/work/shared/MODELING.md, "Units of the controller's state"). The joint does not move: this is the
+(docs/modeling.md, "Units of the controller state"). The joint does not move: this is the
 controller engineer's bench, not the twin.
 
 The plant is integrated exactly (zero-order hold, matrix exponential) at 1 kHz; the controller runs

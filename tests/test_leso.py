@@ -23,7 +23,7 @@ from upes_twin.errors import ConfigError
 DT_S = 0.005
 B0 = 1000.0
 TABLE3_BETA = {kind: (g["beta1"], g["beta2"], g["beta3"]) for kind, g in TABLE3_LESO.items()}
-#: /work/shared/MODELING.md: roots of s^3 + b1 s^2 + b2 s + b3 for Table 3's β.
+#: docs/modeling.md, The LESO gains: roots of s^3 + b1 s^2 + b2 s + b3 for Table 3's β.
 TABLE3_POLES = {
     "shoulder": [-39.0, complex(-0.50, -6.39), complex(-0.50, 6.39)],
     "elbow": [-42.3, complex(-0.33, -7.52), complex(-0.33, 7.52)],
@@ -107,7 +107,7 @@ def test_omega_o_replaces_beta_in_controllers():
 
 @pytest.mark.parametrize("kind", ["shoulder", "elbow"])
 def test_table3_poles_and_light_damping(kind):
-    """Table 3's β: poles as in MODELING.md (±0.05) and reported as lightly damped."""
+    """Table 3's β: poles as in docs/modeling.md (±0.05) and reported as lightly damped."""
     poles = continuous_poles(*TABLE3_BETA[kind])
     assert_allclose(np.array(poles), np.array(TABLE3_POLES[kind]), atol=0.05)
     text = describe_poles(*TABLE3_BETA[kind])

@@ -65,7 +65,7 @@ def test_tondu_lopez_calibration_values() -> None:
 
 
 def test_effective_area_at_ten_percent() -> None:
-    """A(10 %) = 1.37e-3 m^2 (+-3 %) => 0.6 bar/V x A = 82 N/V (MODELING.md)."""
+    """A(10 %) = 1.37e-3 m^2 (+-3 %) => 0.6 bar/V x A = 82 N/V (docs/modeling.md)."""
     area = float(_pma("tondu_lopez").effective_area_m2(0.10))
     assert_allclose(area, 1.37e-3, rtol=0.03)
     assert_allclose(0.6 * BAR * area, 82.0, rtol=0.03)

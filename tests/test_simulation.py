@@ -95,8 +95,9 @@ def test_ipsmc_leso_overshoots_less_than_pid_after_the_jump(name):
 
 
 def test_calibration_regulator_bandwidth_is_what_makes_table_3_work():
-    """Issue #2, section 4, on the full twin: wn = 3.5 rad/s (b = wn^2 dF/du ~ b0 = 1000) tracks
-    the 260 N ramp within a few N; wn = 20 rad/s with the same Table 3 gains fails badly."""
+    """docs/modeling.md, Units of the controller state, on the full twin: wn = 3.5 rad/s
+    (b = wn^2 dF/du ~ b0 = 1000) tracks the 260 N ramp within a few N; wn = 20 rad/s with the
+    same Table 3 gains fails badly."""
     scn, path = load_scenario("noload_shoulder_260")
     scn = scn.model_copy(update={"duration_s": 12.0})
     good = run(scn, path).metrics["left_shoulder"]["max_abs_error_N"]

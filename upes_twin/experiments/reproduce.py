@@ -17,7 +17,8 @@ from upes_twin.joints import joint_kind
 from upes_twin.sim.batch import Job, Outcome, run_many
 from upes_twin.sim.scenario import bundled, load_scenario
 
-#: Twin within this factor of the paper's value, either way, counts as reproduced (issue #4).
+#: Twin within this factor of the paper's value, either way, counts as reproduced (the
+#: project's acceptance criterion; docs/reproduction.md lists each cell's ratio).
 FACTOR = 3.0
 SECTIONS = ("table4", "table6", "discontinuity")
 
@@ -55,7 +56,8 @@ def experiment_jobs(out_dir: Path | None = None, variant: bool = False) -> list[
 
 
 def build_report(outcomes: Sequence[Outcome]) -> dict[str, Any]:
-    """The report: rows per section (the JSON contract of issue #4) and the checked claims."""
+    """The report: rows per section and the checked claims (layout: docs/reproduction.md, "The
+    JSON report")."""
     failed = [o for o in outcomes if not o.ok]
     if failed:
         raise ConfigError(f"experiment {failed[0].name} failed: {failed[0].error}")

@@ -37,7 +37,8 @@ class SimulationParams(BaseModel):
         0.001,
         gt=0,
         le=0.001,
-        description="MuJoCo time step [s]; source: issue #2 asks for 1 kHz or finer; the pneumatic "
+        description="MuJoCo time step [s]; source: model choice, 1 kHz: five physics steps per "
+        "200 Hz control sample (docs/modeling.md, Assumptions without a source); the pneumatic "
         "states are integrated at it",
     )
     control_dt_s: float = Field(

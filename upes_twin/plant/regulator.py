@@ -2,8 +2,8 @@
 
 Sources: FESTO VPPM-6L-L-1-G18-0L6H datasheet (0-10 V set point, 0-6 bar output; paper Table 2);
 Chu et al., Actuators 2022, 11, 231, Eq. 13 (second-order voltage-to-pressure lag) and Table 3
-(b0 = 1000 N/(V s^2), which fixes the natural frequency; shared MODELING.md, "Units of the
-controller's state").
+(b0 = 1000 N/(V s^2), which fixes the natural frequency; docs/modeling.md, "Units of the
+controller state" and "The regulator (Eq. 13)").
 
 Model, per joint: p'' + 2 zeta wn p' + wn^2 p = wn^2 K u, p the PMA chamber pressure [Pa, gauge],
 u the set-point voltage [V] held over a control sample, K the static gain [Pa/V]. The paper's
@@ -50,7 +50,8 @@ class RegulatorParams(BaseModel):
         le=1000,
         description="natural frequency wn of valve plus chamber filling [rad/s]; source: "
         "calibration: b0 = wn^2 dF/du = 1000 N/(V s^2) of paper Table 3 with dF/du = 0.6 bar/V x "
-        "1.37e-3 m^2 = 82 N/V (PMA effective area at 10 % contraction), see MODELING.md",
+        "1.37e-3 m^2 = 82 N/V (PMA effective area at 10 % contraction); docs/modeling.md, Units "
+        "of the controller state",
     )
     zeta: float = Field(
         0.8,

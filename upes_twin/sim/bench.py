@@ -144,7 +144,7 @@ def bench(
 
 
 def bench_table(r: dict[str, Any]) -> str:
-    """The measurements as text, with the targets of issue #4 beside them."""
+    """The measurements as text, with the project's targets beside them (docs/performance.md)."""
     sim = r["simulated_s"]
     rows = [
         ["MuJoCo bare, mj_step per step", r["bare_loop_s"], 1e3 * r["bare_loop_s"] / sim, "", ""],

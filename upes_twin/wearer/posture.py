@@ -1,12 +1,13 @@
 """The wearer holding a working posture with human-like joint impedance during the force tests.
 
 The paper does not say what the arm does while the assist force ramps to 260 N (7.8 N m at the
-30 mm pulley). We take the wearer to hold the foundry working posture (MODELING.md, "The
-experiments' posture"): each joint is held by the wearer's muscles as a feedforward torque that
-balances gravity and the preloaded spring at the posture, plus a joint impedance (stiffness and
-damping) about it. The assist torque then deflects the joint by about tau / K, which changes the
-PMA's contraction: one of the disturbances the controller's observer must absorb. Both are applied
-by MuJoCo actuators (``<side>_<kind>_wearer`` servo and ``<side>_<kind>_wearer_ff`` motor), so
+30 mm pulley). We take the wearer to hold the foundry working posture (docs/modeling.md, "The
+posture during the force tests"): each joint is held by the wearer's muscles as a feedforward
+torque that balances gravity and the preloaded spring at the posture, plus a joint impedance
+(stiffness and damping) about it. The assist torque then deflects the joint by about tau / K
+(at 260 N about 7 deg at the shoulder, 15 deg at the elbow), which changes the PMA's contraction:
+one of the disturbances the controller's observer must absorb. Both are applied by MuJoCo
+actuators (``<side>_<kind>_wearer`` servo and ``<side>_<kind>_wearer_ff`` motor), so
 they cost nothing on the Python side of the loop.
 """
 
