@@ -19,8 +19,8 @@ from upes_twin.files import atomic_write
 
 #: Distributions whose versions the document lists.
 PACKAGES = ("upes-twin", "mujoco", "dm-control", "rerun-sdk", "numpy", "scipy", "numba", "pydantic")
-#: The generated file itself, left out of the "local changes" check.
-DOC_PATH = "docs/reproduction.md"
+#: Left out of the "local changes" check: documents do not change the numbers.
+DOCS_DIR = "docs"
 
 _TRACKING = (
     ("table4", "Table 4: no load", "Table 4 (Sec. 5.1, Figs. 8-9)"),
@@ -48,7 +48,7 @@ def provenance() -> dict[str, Any]:
                     "--untracked-files=no",
                     "--",
                     ".",
-                    f":(exclude){DOC_PATH}",
+                    f":(exclude){DOCS_DIR}",
                 ],
                 capture_output=True,
                 text=True,
