@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 from pydantic import ValidationError
 
 from upes_twin.joints import JOINTS
@@ -18,6 +18,7 @@ from upes_twin.plant.pma import (
     PmaParams,
     PressureHysteresis,
     TonduLopezPma,
+    area_and_slope,
     make_pma,
     rest_lengths_m,
 )
@@ -105,15 +106,63 @@ def test_chou_hannaford_close_to_tondu_lopez_mid_range() -> None:
     assert np.max(np.abs(f_tl - f_ch)) < 0.05 * 1500.0
 
 
-def test_out_arrays_are_used_and_shapes_broadcast() -> None:
+def test_shapes_broadcast_with_the_rest_lengths() -> None:
     pma = _pma("tondu_lopez", rest_lengths_m(PmaParams()))
-    eps = np.full(4, 0.1)
-    out = np.empty(4)
-    assert pma.force_n(np.full(4, 3 * BAR), eps, out=out) is out
-    assert pma.effective_area_m2(eps, out=out) is out
-    assert pma.d_effective_area_d_eps(eps, out=out) is out
-    sub = np.full((5, 4), 0.1)
-    assert pma.effective_area_m2(sub).shape == (5, 4)
+    assert pma.force_n(np.full(4, 3 * BAR), np.full(4, 0.1)).shape == (4,)
+    assert pma.effective_area_m2(np.full((5, 4), 0.1)).shape == (5, 4)
+    assert pma.d_effective_area_d_eps(0.1).shape == (4,)
+
+
+# Contractions from stretched (-5 %) over rest, mid-range and the 25 % limit to beyond it.
+EPS_CHECK = np.array([-0.05, 0.0, 0.05, 0.10, 0.20, 0.249, 0.25, 0.26, 0.40])
+
+
+def _closed_form_area(pma, eps: np.ndarray) -> np.ndarray:
+    """A(eps) [m^2] written from the laws' own formulas, not from the quadratic coefficients:
+    Tondu-Lopez (pi D0^2/4) [a (1 - k e)^2 - b]; Chou-Hannaford Eq. 12 (3 L^2 - l^2) / (4 pi n^2),
+    L = L0 (1 - e); e clipped to [0, 25 %], A >= 0."""
+    e = np.clip(eps, 0.0, 0.25)
+    if isinstance(pma, TonduLopezPma):
+        area = pma.area0_m2 * (pma.a * (1 - pma.k * e) ** 2 - pma.b)
+    else:
+        length = pma.rest_length_m * (1 - e)
+        area = (3 * length**2 - pma.fibre_length_m**2) / (4 * math.pi * pma.turns**2)
+    return np.maximum(area, 0.0)
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("length", LENGTHS)
+def test_array_methods_agree_with_the_kernel_and_the_closed_form(law: str, length: float) -> None:
+    """One formula: the array methods are the compiled kernel element by element, and both match
+    the law written out (0, 25 % and beyond included)."""
+    pma = _pma(law, length)
+    alpha, beta, gamma = pma.quadratic[0]
+    kernel = np.array([area_and_slope(alpha, beta, gamma, 0.25, e) for e in EPS_CHECK])
+    assert_array_equal(pma.effective_area_m2(EPS_CHECK), kernel[:, 0])
+    assert_array_equal(pma.d_effective_area_d_eps(EPS_CHECK), kernel[:, 1])
+    assert_allclose(pma.effective_area_m2(EPS_CHECK), _closed_form_area(pma, EPS_CHECK), atol=1e-12)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_slope_at_and_beyond_the_contraction_limit_is_zero(law: str) -> None:
+    """At 25 % the force is 0 and stays 0 beyond: the slope the twin linearises with is 0 there,
+    so a further contraction cannot give a pushing force; just inside it is the interior slope of
+    each law: Tondu-Lopez -2 (pi D0^2/4) a k (1 - k e) (-7.8e-3 m^2), Chou-Hannaford Eq. 12
+    -6 L0^2 (1 - e) / (4 pi n^2) (-8.6e-3 m^2)."""
+    pma = _pma(law)
+    e = 0.25 - 1e-9
+    if isinstance(pma, TonduLopezPma):
+        interior = -2 * pma.area0_m2 * pma.a * pma.k * (1 - pma.k * e)
+    else:
+        interior = float(-6 * pma.rest_length_m**2 * (1 - e) / (4 * math.pi * pma.turns**2))
+    slope = pma.d_effective_area_d_eps(np.array([e, 0.25, 0.26, 0.5]))
+    assert slope[0] == pytest.approx(interior, rel=1e-6)
+    assert -9e-3 < interior < -7e-3
+    assert_array_equal(slope[1:], 0.0)
+    assert_array_equal(pma.d_effective_area_d_eps(np.array([-0.1, -1e-9])), 0.0)
+    at_rest = float(pma.d_effective_area_d_eps(0.0))
+    assert at_rest == pytest.approx(float(pma.d_effective_area_d_eps(1e-9)), rel=1e-6)
+    assert at_rest < 0.0
 
 
 def test_rest_lengths_follow_joint_order() -> None:

@@ -28,10 +28,10 @@ from upes_twin.plant.jit import kernel
 from upes_twin.plant.pma import area_and_slope, drift_factor, felt_pressure
 from upes_twin.plant.regulator import advance_joint, first_bad_voltage
 from upes_twin.plant.sensors import encoder_reading, load_cell_reading
+from upes_twin.units import PA_PER_BAR
 
 FArray = NDArray[np.float64]
 IArray = NDArray[np.int64]
-PA_PER_BAR = 1e5
 
 
 @kernel

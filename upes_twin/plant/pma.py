@@ -7,10 +7,11 @@ end-effect factor k); Chou & Hannaford, IEEE Trans. Robot. Autom. 12(1):90-102, 
 Vo-Minh et al., IEEE/ASME Trans. Mechatron. 16(1):177-186, 2011 and Tondu, J. Intell. Mater.
 Syst. Struct. 23(3):225-253, 2012 (hysteresis of PMAs).
 
-Units: pressure [Pa, gauge] in every per-sample method (the parameter files use bar), length [m],
-force [N], contraction eps = (L0 - L) / L0 [-]. The per-sample methods broadcast over the joints
-(arrays of shape (n,) or (m, n)) and write into ``out=`` without allocating once warm; passing
-``out=None`` allocates the result (convenient, not for the hot path).
+Units: pressure [Pa, gauge] in every per-sample function (the parameter files use bar), length
+[m], force [N], contraction eps = (L0 - L) / L0 [-]. The force law is written once, as the
+compiled :func:`area_and_slope` that the twin's per-sample kernel calls
+(:mod:`upes_twin.plant.drivetrain`); the array methods of :class:`Pma` broadcast over the joints
+by calling it element-wise (they allocate: set-up and test oracle, not the hot path).
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.plant.jit import kernel
+from upes_twin.units import PA_PER_BAR
 
-PA_PER_BAR = 1e5
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 FArray = NDArray[np.float64]
@@ -145,25 +146,30 @@ def rest_lengths_m(params: PmaParams, joints: Sequence[str] = JOINTS) -> FArray:
 
 
 class Pma(Protocol):
-    """A static PMA force law F = p A(eps), vectorised; arrays broadcast with the rest lengths."""
+    """A static PMA force law F = p A(eps); arrays broadcast with the rest lengths."""
 
     law: str
 
-    def effective_area_m2(self, eps: ArrayLike, out: FArray | None = None) -> FArray:
+    @property
+    def quadratic(self) -> FArray:
+        """(alpha, beta, gamma) per rest length, (n, 3): A(e) = alpha (e - beta)^2 - gamma [m^2]."""
+        ...
+
+    def effective_area_m2(self, eps: ArrayLike) -> FArray:
         """Effective area A(eps) = dF/dp [m^2] at contraction eps [-] (clipped to the range)."""
         ...
 
-    def d_effective_area_d_eps(self, eps: ArrayLike, out: FArray | None = None) -> FArray:
-        """Slope dA/deps [m^2]; 0 outside [0, max_contraction] where A is held constant."""
+    def d_effective_area_d_eps(self, eps: ArrayLike) -> FArray:
+        """Slope dA/deps [m^2]; 0 outside [0, max_contraction) and where A is 0."""
         ...
 
-    def force_n(self, p_pa: ArrayLike, eps: ArrayLike, out: FArray | None = None) -> FArray:
+    def force_n(self, p_pa: ArrayLike, eps: ArrayLike) -> FArray:
         """Pull force [N] at gauge pressure p [Pa] and contraction eps [-]; never negative."""
         ...
 
 
 class _PmaBase:
-    """Shared clipping, scratch buffers and force for the two laws."""
+    """The array methods of both laws, element-wise through the compiled :func:`area_and_slope`."""
 
     law = ""
 
@@ -173,29 +179,8 @@ class _PmaBase:
         self.rest_length_m: FArray = np.array(rest_length_m, dtype=float)
         if not np.all(np.isfinite(self.rest_length_m)) or np.any(self.rest_length_m <= 0):
             raise ConfigError(f"PMA rest length must be finite and > 0 m (got {rest_length_m!r})")
-        self._emax = params.max_contraction
-        self._scratch: dict[tuple[int, ...], tuple[FArray, NDArray[np.bool_]]] = {}
+        self._rows = np.arange(self.rest_length_m.size).reshape(self.rest_length_m.shape)
         self._coef: FArray | None = None
-
-    def _buffers(self, eps_shape: tuple[int, ...]) -> tuple[FArray, NDArray[np.bool_]]:
-        """Scratch arrays shaped like eps broadcast with L0, allocated on first use."""
-        bufs = self._scratch.get(eps_shape)
-        if bufs is None:
-            shape = np.broadcast_shapes(self.rest_length_m.shape, eps_shape)
-            bufs = (np.empty(shape), np.empty(shape, dtype=bool))
-            self._scratch[eps_shape] = bufs
-        return bufs
-
-    def _out(self, out: FArray | None, *arrays: ArrayLike) -> FArray:
-        if out is not None:
-            return out
-        return np.empty(
-            np.broadcast_shapes(self.rest_length_m.shape, *(np.shape(a) for a in arrays))
-        )
-
-    def _clip(self, eps: ArrayLike, out: FArray) -> FArray:
-        np.maximum(eps, 0.0, out=out)
-        return np.minimum(out, self._emax, out=out)
 
     def _quadratic(self) -> tuple[FArray, FArray, FArray]:
         """Coefficients (alpha, beta, gamma) of A(e) = alpha (e - beta)^2 - gamma per joint."""
@@ -213,45 +198,36 @@ class _PmaBase:
             self._coef = np.column_stack([np.broadcast_to(c, (n,)) for c in self._quadratic()])
         return self._coef
 
-    def _area_of_clipped(self, e: FArray) -> FArray:
-        """alpha (e - beta)^2 - gamma in place; e already in [0, emax]."""
-        alpha, beta, gamma = self._quadratic()
-        np.subtract(e, beta, out=e)
-        np.square(e, out=e)
-        np.multiply(e, alpha, out=e)
-        return np.subtract(e, gamma, out=e)
+    def area_and_slope(self, eps: ArrayLike) -> tuple[FArray, FArray]:
+        """A(eps) [m^2] and dA/deps [m^2] at contraction eps [-], shaped like eps broadcast with
+        the rest lengths; each element is :func:`area_and_slope`."""
+        e, rows = np.broadcast_arrays(np.asarray(eps, dtype=float), self._rows)
+        area, slope = np.empty(e.shape), np.empty(e.shape)
+        areas_and_slopes(
+            self.quadratic,
+            self.params.max_contraction,
+            e.ravel(),
+            rows.ravel(),
+            area.reshape(-1),
+            slope.reshape(-1),
+        )
+        return area, slope
 
-    def _slope_of_clipped(self, e: FArray) -> FArray:
-        """2 alpha (e - beta) in place."""
-        alpha, beta, _ = self._quadratic()
-        np.subtract(e, beta, out=e)
-        return np.multiply(e, 2.0 * alpha, out=e)
-
-    def effective_area_m2(self, eps: ArrayLike, out: FArray | None = None) -> FArray:
+    def effective_area_m2(self, eps: ArrayLike) -> FArray:
         """Effective area A(eps) = dF/dp [m^2]; eps [-] clipped to [0, max_contraction], A >= 0."""
-        out = self._out(out, eps)
-        self._clip(eps, out)
-        self._area_of_clipped(out)
-        return np.maximum(out, 0.0, out=out)
+        return self.area_and_slope(eps)[0]
 
-    def d_effective_area_d_eps(self, eps: ArrayLike, out: FArray | None = None) -> FArray:
-        """Slope dA/deps [m^2] (negative); 0 outside [0, max_contraction] where A is constant."""
-        out = self._out(out, eps)
-        clipped, outside = self._buffers(np.shape(eps))
-        self._clip(eps, clipped)
-        np.not_equal(eps, clipped, out=outside)
-        np.copyto(out, clipped)
-        self._slope_of_clipped(out)
-        np.copyto(out, 0.0, where=outside)
-        return out
+    def d_effective_area_d_eps(self, eps: ArrayLike) -> FArray:
+        """Slope dA/deps [m^2] (negative inside the range); 0 outside [0, max_contraction) and
+        where A is 0. Test oracle (the twin takes the slope from the compiled kernel)."""
+        return self.area_and_slope(eps)[1]
 
-    def force_n(self, p_pa: ArrayLike, eps: ArrayLike, out: FArray | None = None) -> FArray:
-        """Pull force [N] = max(p, 0) A(eps) at gauge pressure p [Pa], contraction eps [-]."""
-        out = self._out(out, p_pa, eps)
-        area, _ = self._buffers(np.shape(eps))
-        self.effective_area_m2(eps, out=area)
-        np.maximum(p_pa, 0.0, out=out)
-        return np.multiply(out, area, out=out)
+    def force_n(self, p_pa: ArrayLike, eps: ArrayLike) -> FArray:
+        """Pull force [N] = max(p, 0) A(eps) at gauge pressure p [Pa], contraction eps [-].
+
+        Test oracle: in the twin MuJoCo applies p A through the actuator gain.
+        """
+        return np.maximum(p_pa, 0.0) * self.effective_area_m2(eps)
 
 
 class TonduLopezPma(_PmaBase):
@@ -398,14 +374,35 @@ def area_and_slope(
 ) -> tuple[float, float]:
     """Effective area A [m^2] and dA/deps [m^2] of A(e) = alpha (e - beta)^2 - gamma at e [-].
 
-    e is clipped to [0, emax] (slope 0 outside) and A >= 0 (slope 0 where A is 0).
+    e is clipped to [0, emax] and A >= 0: a PMA pulls, it never pushes. The slope is the one
+    on the side where A is held: 0 for e < 0 (A held at A(0)), for e >= emax (A held at
+    A(emax) = 0, the datasheet's 25 % limit) and wherever A is 0. At e = emax the interior
+    slope 2 alpha (emax - beta) < 0 would be the left derivative only: the twin linearises the
+    force about the latest contraction, and with it any further contraction would give a
+    negative (pushing) force, which the zero-force side beyond the limit does not have.
     """
-    inside = 0.0 <= e <= emax
+    inside = 0.0 <= e < emax
     e = 0.0 if e < 0.0 else (emax if e > emax else e)
     area = alpha * (e - beta) ** 2 - gamma
     if area <= 0.0:
         return 0.0, 0.0
     return area, (2.0 * alpha * (e - beta) if inside else 0.0)
+
+
+@kernel
+def areas_and_slopes(
+    quadratic: FArray,
+    emax: float,
+    eps: FArray,
+    rows: NDArray[np.int64],
+    area: FArray,
+    slope: FArray,
+) -> None:
+    """:func:`area_and_slope` element-wise: eps [-] (m,) with the row of ``quadratic`` (n, 3)
+    [m^2] each uses; A [m^2] and dA/deps [m^2] into ``area`` and ``slope`` (m,)."""
+    for i in range(eps.shape[0]):
+        q = quadratic[rows[i]]
+        area[i], slope[i] = area_and_slope(q[0], q[1], q[2], emax, eps[i])
 
 
 @kernel

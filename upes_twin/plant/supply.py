@@ -46,11 +46,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.plant.pma import PmaParams, make_pma, rest_lengths_m
+from upes_twin.units import PA_PER_BAR
 
 if TYPE_CHECKING:
     from upes_twin.plant.twin import Twin
 
-PA_PER_BAR = 1e5
 #: Specific gas constant of dry air [J/(kg K)].
 R_AIR_J_KG_K = 287.05
 #: Normal conditions for "normal litres" of free air: 1.01325 bar, 0 degC (DIN 1343).
