@@ -10,7 +10,7 @@ from numpy.testing import assert_allclose
 
 from upes_twin.errors import ConfigError
 from upes_twin.plant.pma import PmaParams, make_pma
-from upes_twin.plant.regulator import Regulator, RegulatorParams
+from upes_twin.plant.regulator import VOLTAGE_MAX_V, VOLTAGE_MIN_V, Regulator, RegulatorParams
 
 BAR = 1e5
 DT = 1e-3  # physics step [s]
@@ -163,3 +163,15 @@ def test_params_document_unit_and_source() -> None:
         text = field.description or ""
         assert "[" in text and "]" in text, f"{name}: no unit"
         assert "source:" in text, f"{name}: no source"
+
+
+def test_voltage_range_is_the_vppm_input_and_the_controllers_see_the_same() -> None:
+    """0-10 V (FESTO VPPM-6L datasheet, paper Table 2), defined with the regulator; the controller
+    interface passes the same numbers on; 10 V at rest fills to 6 bar (K = 0.6 bar/V)."""
+    from upes_twin.control import controller
+
+    assert (VOLTAGE_MIN_V, VOLTAGE_MAX_V) == (0.0, 10.0)
+    assert (controller.VOLTAGE_MIN_V, controller.VOLTAGE_MAX_V) == (VOLTAGE_MIN_V, VOLTAGE_MAX_V)
+    reg = Regulator(RegulatorParams(max_pressure_bar=10.0, supply_pressure_bar=16.0), DT, M, 4)
+    _run(reg, np.full(4, 25.0), 10.0)  # clamped to 10 V
+    assert_allclose(reg.pressure_pa, 6.0 * BAR, rtol=1e-3)

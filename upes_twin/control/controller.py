@@ -25,11 +25,12 @@ from pydantic import BaseModel, ValidationError
 from upes_twin import plugins
 from upes_twin.errors import ConfigError, format_validation_error
 
+# The regulator input range [V] belongs to the VPPM model; controllers import it from here.
+from upes_twin.plant.regulator import VOLTAGE_MAX_V as VOLTAGE_MAX_V
+from upes_twin.plant.regulator import VOLTAGE_MIN_V as VOLTAGE_MIN_V
+
 ENTRY_POINT_GROUP = "upes_twin.controllers"
 _REQUIRED = ("Params", "DEFAULTS", "SIGNALS", "configure", "reset", "update", "signals")
-#: Regulator input range [V] (FESTO VPPM 0-10 V).
-VOLTAGE_MIN_V = 0.0
-VOLTAGE_MAX_V = 10.0
 
 
 @runtime_checkable

@@ -2,7 +2,7 @@
 
 Sources: FESTO VPPM-6L-L-1-G18-0L6H datasheet (0-10 V set point, 0-6 bar output; paper Table 2);
 Chu et al., Actuators 2022, 11, 231, Eq. 13 (second-order voltage-to-pressure lag) and Table 3
-(b0 = 1000 N/(V s^2), which fixes the natural frequency; shared MODELING.md, "Units of the
+(b0 = 1000 N/(V s^2), which fixes the natural frequency; docs/modeling.md, section "Units of the
 controller's state").
 
 Model, per joint: p'' + 2 zeta wn p' + wn^2 p = wn^2 K u, p the PMA chamber pressure [Pa, gauge],
@@ -22,12 +22,16 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS, joint_index
 from upes_twin.plant.jit import kernel
+from upes_twin.units import PA_PER_BAR
 
-PA_PER_BAR = 1e5
+#: Set-point input range of the VPPM [V]: 0-10 V (FESTO VPPM-6L-L-1-G18-0L6H datasheet, paper
+#: Table 2). Controllers clamp their output to it (they import it through
+#: :mod:`upes_twin.control.controller`); :func:`advance_joint` clamps what it is given.
+VOLTAGE_MIN_V = 0.0
+VOLTAGE_MAX_V = 10.0
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 FArray = NDArray[np.float64]
@@ -50,7 +54,8 @@ class RegulatorParams(BaseModel):
         le=1000,
         description="natural frequency wn of valve plus chamber filling [rad/s]; source: "
         "calibration: b0 = wn^2 dF/du = 1000 N/(V s^2) of paper Table 3 with dF/du = 0.6 bar/V x "
-        "1.37e-3 m^2 = 82 N/V (PMA effective area at 10 % contraction), see MODELING.md",
+        "1.37e-3 m^2 = 82 N/V (PMA effective area at 10 % contraction), see docs/modeling.md, "
+        "section Units of the controller's state",
     )
     zeta: float = Field(
         0.8,
