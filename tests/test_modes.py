@@ -13,11 +13,11 @@ from upes_twin.control.modes import (
     peak_acceleration,
     peak_rate,
     preset_table,
-    quintic_coefficients,
 )
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
-from upes_twin.sim.trajectories import quintic_profile
+from upes_twin.quintic import quintic_coefficients, quintic_profile
+from upes_twin.sim.trajectories import Quintic, evaluate
 
 DT_S = 0.005  # control sample [s]
 TOL = 1e-9
@@ -163,3 +163,12 @@ def test_update_combines_request_and_reference():
     assert_allclose(m.update(1.0, None)[:, 0], 70.0, atol=1e-9)
     assert_allclose(m.update(2.0)[:, 0], 140.0, atol=1e-9)
     assert m.history == [(0.0, "off"), (0.0, "medium")]
+
+
+def test_mode_change_from_rest_is_the_trajectory_quintic():
+    """One Eq. 38: the mode manager's move from rest and the scenario trajectory coincide."""
+    m = ModeManager(ModeParams(transition_s=10.0))
+    m.request(0.0, "heavy")
+    t = np.arange(0.0, 12.0, 0.05)
+    ref = np.array([m.reference(tk)[0] for tk in t])
+    assert_allclose(ref, evaluate([Quintic(t0=0.0, tf=10.0, to=260.0)], t), atol=1e-9)

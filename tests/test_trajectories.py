@@ -5,6 +5,7 @@ import pytest
 from numpy.testing import assert_allclose
 from pydantic import ValidationError
 
+from upes_twin.quintic import EQ38, quintic_coefficients, quintic_eval, quintic_profile
 from upes_twin.sim.trajectories import Quintic, Step, evaluate, jump_times
 
 T = np.arange(0, 20.0001, 0.005)
@@ -43,3 +44,19 @@ def test_bad_segments_are_refused_with_the_field_named():
         Quintic(tf=-1, to=140)
     with pytest.raises(ValidationError, match="to"):
         Step(to=float("nan"))
+
+
+def test_shared_quintic_is_eq38_and_its_general_form_meets_the_boundary_conditions():
+    """Eq. 38's shape 10 s^3 - 15 s^4 + 6 s^5 with its derivatives, bit for bit; the general
+    quintic from (x0, v0, a0) reaches x1 at rest."""
+    s = np.linspace(0.0, 1.0, 101)
+    shape, rate, acc = quintic_profile(s)
+    assert np.array_equal(shape, 10 * s**3 - 15 * s**4 + 6 * s**5)
+    assert np.array_equal(rate, 30 * s**2 - 60 * s**3 + 30 * s**4)
+    assert np.array_equal(acc, 60 * s - 180 * s**2 + 120 * s**3)
+    assert_allclose(EQ38, [0, 0, 0, 10, -15, 6])
+    b = quintic_coefficients(50.0, 12.0, -3.0, 200.0, 4.0)
+    x, v, a = quintic_eval(b, np.array([0.0, 1.0]))
+    assert_allclose(x, [50.0, 200.0], atol=1e-12)
+    assert_allclose(v / 4.0, [12.0, 0.0], atol=1e-12)
+    assert_allclose(a / 16.0, [-3.0, 0.0], atol=1e-12)

@@ -54,6 +54,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
+from upes_twin.quintic import quintic_coefficients, quintic_eval
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 N_JOINTS = len(JOINTS)
@@ -142,25 +143,6 @@ class ModeParams(BaseModel):
         if self.min_brake_s > 0.5 * self.transition_s:
             raise ValueError("min_brake_s must not exceed half of transition_s")
         return self
-
-
-def quintic_coefficients(x0: float, v0: float, a0: float, x1: float, duration_s: float) -> FArray:
-    """Coefficients b0..b5 of x(s) = sum b_i s^i, s = tau / T in [0, 1], from value x0 [N], rate
-    v0 [N/s] and acceleration a0 [N/s^2] to x1 [N] with zero rate and acceleration after T [s].
-
-    With v0 = a0 = 0 this is Eq. 38: b = (x0, 0, 0, 10 h, -15 h, 6 h), h = x1 - x0.
-    """
-    h, vt, at2 = x1 - x0, v0 * duration_s, a0 * duration_s**2
-    return np.array(
-        [
-            x0,
-            vt,
-            0.5 * at2,
-            10.0 * h - 6.0 * vt - 1.5 * at2,
-            -15.0 * h + 8.0 * vt + 1.5 * at2,
-            6.0 * h - 3.0 * vt - 0.5 * at2,
-        ]
-    )
 
 
 def _extremes(coeffs: FArray) -> FArray:
@@ -322,16 +304,8 @@ class ModeManager:
             end = np.where(use, self._nxt_end, self._cur_end)
         else:
             t0, dur, b, end = self._cur_t0, self._cur_dur, self._cur_b, self._cur_end
-        s = np.clip((t - t0) / dur, 0.0, 1.0)
-        x = b[:, 5]
-        v = 5.0 * b[:, 5]
-        a = 20.0 * b[:, 5]
-        for i in (4, 3, 2):
-            x = x * s + b[:, i]
-            v = v * s + i * b[:, i]
-            a = a * s + i * (i - 1) * b[:, i]
-        x = (x * s + b[:, 1]) * s + b[:, 0]
-        v = v * s + b[:, 1]
+        s = (t - t0) / dur
+        x, v, a = quintic_eval(b, s)
         done = s >= 1.0
         out[:, 0] = np.where(done, end, x)
         out[:, 1] = np.where(done, 0.0, v / dur)

@@ -5,7 +5,8 @@ simulation loop only reads precomputed arrays. Each segment starts at ``t0`` [s]
 previous segments left (0 N before the first):
 
 - ``quintic``: move to ``to`` [N] over ``tf`` [s] along Eq. 38,
-  h [10 s^3 - 15 s^4 + 6 s^5], s = (t - t0)/tf, with zero rate and acceleration at both ends;
+  h [10 s^3 - 15 s^4 + 6 s^5], s = (t - t0)/tf, with zero rate and acceleration at both ends
+  (:func:`upes_twin.quintic.quintic_profile`);
 - ``step``: jump to ``to`` [N] at ``t0`` (the discontinuity of Eq. 39);
 - ``constant``: hold ``to`` [N] from ``t0`` (a step that is meant as a level).
 
@@ -19,6 +20,8 @@ from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from upes_twin.quintic import quintic_profile
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -43,16 +46,6 @@ class Step(BaseModel):
 
 
 Segment = Annotated[Quintic | Step, Field(discriminator="kind")]
-
-
-def quintic_profile(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised Eq. 38 shape and its first two derivatives with respect to s, for s in [0, 1]."""
-    s = np.clip(s, 0.0, 1.0)
-    return (
-        10 * s**3 - 15 * s**4 + 6 * s**5,
-        30 * s**2 - 60 * s**3 + 30 * s**4,
-        60 * s - 180 * s**2 + 120 * s**3,
-    )
 
 
 def evaluate(segments: list[Quintic | Step], t: np.ndarray) -> np.ndarray:

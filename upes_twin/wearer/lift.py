@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from upes_twin.sim.trajectories import quintic_profile
+from upes_twin.quintic import quintic_profile
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -42,43 +42,53 @@ class LiftParams(BaseModel):
         5.0,
         ge=0,
         le=150,
-        description="shoulder flexion at rest, before and after the lift [deg]; assumption: arm "
+        description="shoulder flexion at rest, before and after the lift [deg]; source: "
+        "assumption: arm "
         "hanging, just off the joint's rest stop (0 deg) so the stop never acts",
     )
     start_elbow_deg: float = Field(
         10.0,
         ge=0,
         le=145,
-        description="elbow flexion at rest [deg]; assumption: relaxed arm, off the rest stop",
+        description="elbow flexion at rest [deg]; source: assumption: relaxed arm, off the rest "
+        "stop",
     )
     hold_shoulder_deg: float = Field(
         45.0,
         ge=0,
         le=150,
-        description="shoulder flexion held at the top of the lift [deg]; assumption: Fig. 16 "
+        description="shoulder flexion held at the top of the lift [deg]; source: assumption: Fig. "
+        "16 "
         "shows the arm raised forward; the paper gives no angle",
     )
     hold_elbow_deg: float = Field(
         90.0,
         ge=0,
         le=145,
-        description="elbow flexion held at the top of the lift [deg]; assumption: forearm bent "
+        description="elbow flexion held at the top of the lift [deg]; source: assumption: forearm "
+        "bent "
         "up to carry the plate, as in Fig. 16; the paper gives no angle",
     )
     rest_s: float = Field(
         0.5,
         ge=0,
         le=60,
-        description="rest at the start posture before and after the lift [s]; assumption",
+        description="rest at the start posture before and after the lift [s]; source: assumption",
     )
     raise_s: float = Field(
-        2.0, gt=0, le=60, description="duration of the raise (quintic of Eq. 38) [s]; assumption"
+        2.0,
+        gt=0,
+        le=60,
+        description="duration of the raise (quintic of Eq. 38) [s]; source: assumption",
     )
     hold_s: float = Field(
-        3.0, ge=0, le=600, description="duration of the hold at the top [s]; assumption"
+        3.0, ge=0, le=600, description="duration of the hold at the top [s]; source: assumption"
     )
     lower_s: float = Field(
-        2.0, gt=0, le=60, description="duration of the lowering (mirrored quintic) [s]; assumption"
+        2.0,
+        gt=0,
+        le=60,
+        description="duration of the lowering (mirrored quintic) [s]; source: assumption",
     )
 
     @property
@@ -115,11 +125,16 @@ class WearerControlParams(BaseModel):
         10.0,
         gt=0,
         le=100,
-        description="natural frequency w of the wearer's error dynamics [rad/s]; assumption: "
+        description="natural frequency w of the wearer's error dynamics [rad/s]; source: "
+        "assumption: "
         "about the 1-2 Hz bandwidth of voluntary arm corrections; kp = w^2 [1/s^2]",
     )
     zeta: float = Field(
-        1.0, gt=0, le=5, description="damping ratio of the error dynamics [-]; kd = 2 zeta w [1/s]"
+        1.0,
+        gt=0,
+        le=5,
+        description="damping ratio of the error dynamics [-]; kd = 2 zeta w [1/s]; source: "
+        "assumption (critically damped)",
     )
 
 
