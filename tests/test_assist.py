@@ -12,12 +12,12 @@ from upes_twin.experiments.muscle_effort import (
     assist_force,
     assist_report,
     cell_params,
-    format_table,
     lift_activations,
     lift_timeline,
     run_cell,
     simulate_lift,
 )
+from upes_twin.experiments.report import assist_table
 from upes_twin.joints import JOINTS
 from upes_twin.plant.model import PULLEY_RADIUS_M
 from upes_twin.wearer.lift import LiftParams
@@ -122,7 +122,7 @@ def test_assist_report_rows():
         }
         assert r["paper_range"] == list(PAPER_RANGE[r["muscle"]])
         assert 0 < r["benefit"] < 1
-    assert "anterior_deltoid" in format_table(rows)
+    assert "anterior_deltoid" in assist_table(rows)
 
 
 def test_params_are_validated():

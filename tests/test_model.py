@@ -8,13 +8,8 @@ from pydantic import ValidationError
 
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
-from upes_twin.plant.model import (
-    LOADS,
-    PULLEY_RADIUS_M,
-    Load,
-    available_scenes,
-    build_model,
-)
+from upes_twin.plant.load import LOADS, Load
+from upes_twin.plant.model import PULLEY_RADIUS_M, available_scenes, build_model
 from upes_twin.resources import model_dir
 from upes_twin.wearer.anthropometry import SUBJECTS, Wearer, segments, shoulder_width_m
 

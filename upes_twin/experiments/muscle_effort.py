@@ -50,25 +50,24 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
 from tqdm import tqdm
 
 from upes_twin.control import controller as registry
 from upes_twin.joints import JOINTS, SIDES, joint_kind
 from upes_twin.params import TwinParams, with_overrides
+from upes_twin.params.assist import AssistParams as AssistParams
+from upes_twin.params.assist import AssistRule as AssistRule
 from upes_twin.plant.model import PULLEY_RADIUS_M, Load, build_model, build_spec
 from upes_twin.plant.twin import Twin
-from upes_twin.sim.trajectories import quintic_profile
+from upes_twin.quintic import quintic_profile
 from upes_twin.wearer.anthropometry import Wearer
-from upes_twin.wearer.emg import EmgParams, benefit, iemg, synthesize
-from upes_twin.wearer.lift import LiftParams, WearerController, WearerControlParams, lift_reference
-from upes_twin.wearer.muscles import RECORDED, MuscleParams, muscle_activations
-
-_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+from upes_twin.wearer.emg import benefit, iemg, synthesize
+from upes_twin.wearer.lift import WearerController, lift_reference
+from upes_twin.wearer.muscles import RECORDED, muscle_activations
 
 Condition = Literal["assisted", "removed", "unpowered"]
 CONDITIONS: tuple[Condition, ...] = ("assisted", "removed", "unpowered")
@@ -81,86 +80,6 @@ PAPER_RANGE: dict[str, tuple[float, float]] = {
 _DEVICE_GEOM_SUFFIXES = ("_pma_capsule", "_shoulder_bracket", "_pulley", "_link", "back_plate")
 #: Columns of the 4-joint arrays taken from the (shoulder, elbow) lift reference.
 _KIND_COLUMN = np.array([0 if joint_kind(j) == "shoulder" else 1 for j in JOINTS])
-
-
-class AssistRule(BaseModel):
-    """The assist force each joint's controller tracks during the lift."""
-
-    model_config = _STRICT
-    share: float = Field(
-        0.5,
-        ge=0,
-        le=1,
-        description="share of the wearer's own static torque (arm plus load, device removed) "
-        "along the lift that the PMA carries, on top of cancelling the device's spring and link "
-        "weight [-]; source: assumption (the paper states no assist target for Sec. 5.3)",
-    )
-    cap_n: float = Field(
-        260.0,
-        gt=0,
-        le=1500,
-        description="upper bound of the assist force [N]; source: paper Tables 4 and 6, the "
-        "highest force tracked (260 N, 7.8 N m at the 30 mm pulley)",
-    )
-    settle_s: float = Field(
-        3.0,
-        ge=0.5,
-        le=60,
-        description="rest at the start posture before the trial while the assist force rises to "
-        "its start value [s]; excluded from the EMG; assumption (the device is switched on "
-        "before the lift)",
-    )
-    ramp_s: float = Field(
-        2.0,
-        gt=0,
-        le=60,
-        description="duration of that rise (quintic of Eq. 38), within settle_s [s]; assumption",
-    )
-    controller: str = Field(
-        "ipsmc_leso",
-        description="force controller of every joint [-]; source: paper Sec. 5.3 "
-        "(IPSMC-LESO, Table 3 gains)",
-    )
-
-    @model_validator(mode="after")
-    def _ramp_within_settle(self) -> AssistRule:
-        if self.ramp_s > self.settle_s:
-            raise ValueError("ramp_s must not exceed settle_s")
-        return self
-
-
-class AssistParams(BaseModel):
-    """The experiment family of Sec. 5.3: subjects, loads, lift, wearer, muscles, EMG, assist."""
-
-    model_config = _STRICT
-    subjects: tuple[Annotated[int, Field(ge=1, le=4)], ...] = Field(
-        (1, 2, 3, 4), min_length=1, description="Table 8 subjects (1-4) [-]; source: paper"
-    )
-    loads_kg: tuple[Annotated[float, Field(ge=0, le=20)], ...] = Field(
-        (0.0, 2.0, 4.0, 6.0),
-        min_length=1,
-        description="bar-plate masses lifted [kg]; source: paper Sec. 5.3",
-    )
-    load_in_each_hand: bool = Field(
-        True,
-        description="each hand holds the whole mass (true) or half of it (false) [-]; "
-        "assumption: the paper does not say; true matches the twin's Load (mass per hand) and "
-        "the 4 kg tube of Sec. 5.1",
-    )
-    repetitions: int = Field(
-        3, ge=1, le=20, description="lifts per condition, iEMG averaged [-]; source: paper Sec. 5.3"
-    )
-    side: Literal["left", "right"] = Field(
-        "right",
-        description="arm whose muscles are recorded [-]; assumption: both arms lift and are "
-        "assisted alike, the paper shows one set of electrodes (Fig. 17)",
-    )
-    seed: int = Field(0, ge=0, description="root seed of every random draw [-]")
-    lift: LiftParams = LiftParams()
-    wearer_control: WearerControlParams = WearerControlParams()
-    muscles: MuscleParams = MuscleParams()
-    emg: EmgParams = EmgParams()
-    rule: AssistRule = AssistRule()
 
 
 # -- the device-free model ------------------------------------------------------------------------
@@ -493,7 +412,7 @@ def run_family(
     progress: bool = True,
 ) -> list[CellResult]:
     """Every (subject, load) cell, in ``processes`` worker processes (default: one per core)."""
-    params = params or AssistParams()
+    params = params or (base or TwinParams()).assist
     cells = [(s, m) for s in params.subjects for m in params.loads_kg]
     seeds = np.random.SeedSequence(params.seed).spawn(len(cells))
     jobs = [(s, m, params, ss, base) for (s, m), ss in zip(cells, seeds, strict=True)]
@@ -544,17 +463,3 @@ def assist_report(
     "paper_range"}``; ``benefit`` is assisted vs removed, ``benefit_unpowered`` unpowered vs
     removed."""
     return report_rows(run_family(params, base, processes, progress))
-
-
-def format_table(rows: list[dict[str, Any]]) -> str:
-    """The report rows as a plain-text table, E in percent."""
-    lines = [
-        f"{'subject':>7} {'load kg':>7} {'muscle':<17} {'E %':>6} {'E unpow %':>9} {'paper %':>9}"
-    ]
-    for r in rows:
-        lo, hi = r["paper_range"]
-        lines.append(
-            f"{r['subject']:>7} {r['load_kg']:>7.0f} {r['muscle']:<17} {100 * r['benefit']:>6.1f} "
-            f"{100 * r['benefit_unpowered']:>9.1f} {100 * lo:>4.0f}-{100 * hi:<4.0f}"
-        )
-    return "\n".join(lines)

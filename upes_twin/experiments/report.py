@@ -38,6 +38,21 @@ def table(headers: list[str], rows: Iterable[list[Any]]) -> str:
     return "\n".join(lines)
 
 
+def assist_table(rows: Iterable[Mapping[str, Any]]) -> str:
+    """The muscle-effort rows (:func:`upes_twin.experiments.muscle_effort.report_rows`) as a
+    plain-text table, E in percent."""
+    lines = [
+        f"{'subject':>7} {'load kg':>7} {'muscle':<17} {'E %':>6} {'E unpow %':>9} {'paper %':>9}"
+    ]
+    for r in rows:
+        lo, hi = r["paper_range"]
+        lines.append(
+            f"{r['subject']:>7} {r['load_kg']:>7.0f} {r['muscle']:<17} {100 * r['benefit']:>6.1f} "
+            f"{100 * r['benefit_unpowered']:>9.1f} {100 * lo:>4.0f}-{100 * hi:<4.0f}"
+        )
+    return "\n".join(lines)
+
+
 def metrics_table(
     metrics: Mapping[str, Mapping[str, Any]], paper: Mapping[str, Any] | None = None
 ) -> str:
@@ -134,11 +149,9 @@ def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
             )
         )
     if report.get("assist"):
-        from upes_twin.experiments.muscle_effort import format_table
-
         parts.append(
             "Assist benefit E = 1 - I_EX / I_UNEX (Eq. 41), iEMG of Eq. 40, Sec. 5.3 "
-            "and Fig. 18\n" + format_table(report["assist"])
+            "and Fig. 18\n" + assist_table(report["assist"])
         )
     if variant:
         parts.append(

@@ -211,7 +211,7 @@ def size_tank(
     gas gives the air per use and the bounds (:func:`upes_twin.plant.supply.tank_volume_for_uses`).
     """
     params = params or tube_4kg()
-    supply = supply or SupplyParams(mode="tank")
+    supply = supply or params.supply.model_copy(update={"mode": "tank"})
     target = task_force_n(params)
     ref = _run_lifts(
         params,
@@ -258,7 +258,7 @@ def tank_lifts(
     of ``hold_s`` [s] and a rest of ``rest_s`` [s] between lifts.
     """
     params = params or tube_4kg()
-    supply = supply or SupplyParams(mode="tank")
+    supply = supply or params.supply.model_copy(update={"mode": "tank"})
     sizing = size_tank(params, supply, 4, seed, controller, rise_s, hold_s)
     use_kg = sizing.use_air_g * 1e-3
     res = _run_lifts(

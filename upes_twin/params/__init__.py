@@ -1,15 +1,19 @@
 """The twin's parameters: one validated tree, read from a TOML file that users copy and edit.
 
 Every number lives once, as the default of a pydantic field whose description gives its unit and
-its source. ``upes-twin params`` writes the whole tree as a commented TOML file (the shipped copy
-is ``upes_twin/params/default.toml``; a test keeps it in sync). A user file may set any subset of
-the fields; the rest keep their defaults. Unknown fields, NaN and out-of-range values are refused
-with one line naming the file, the field and what is allowed.
+its source. The sections are the parameter models of the modules that use them (plant, wearer,
+the mode manager, the muscle-effort experiment's :mod:`upes_twin.params.assist`); this package
+imports those models only, never model building, the twin or the closed loop. ``upes-twin
+params`` writes the whole tree as a commented TOML file (the shipped copy is
+``upes_twin/params/default.toml``; a test keeps it in sync). A user file may set any subset of the
+fields; the rest keep their defaults. Unknown fields, NaN and out-of-range values are refused with
+one line naming the file, the field and what is allowed.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -17,11 +21,14 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from upes_twin.control.modes import ModeParams
 from upes_twin.errors import ConfigError, format_validation_error
-from upes_twin.plant.model import LOADS, Load
+from upes_twin.params.assist import AssistParams
+from upes_twin.plant.load import LOADS, Load
 from upes_twin.plant.pma import DriftParams, HysteresisParams, PmaParams
 from upes_twin.plant.regulator import RegulatorParams
 from upes_twin.plant.sensors import EncoderParams, LoadCellParams
+from upes_twin.plant.supply import SupplyParams
 from upes_twin.wearer.anthropometry import SUBJECTS, Wearer
 from upes_twin.wearer.posture import PostureParams
 
@@ -37,14 +44,14 @@ class SimulationParams(BaseModel):
         0.001,
         gt=0,
         le=0.001,
-        description="MuJoCo time step [s]; source: issue #2 asks for 1 kHz or finer; the pneumatic "
-        "states are integrated at it",
+        description="MuJoCo time step [s]; source: model choice, 1 kHz or finer so that the "
+        "pneumatic states (regulator lag, wn = 3.5 rad/s) and the 200 Hz control are resolved",
     )
     control_dt_s: float = Field(
         0.005,
         gt=0,
         le=0.1,
-        description="controller sample time [s]; 200 Hz as on the device (paper Sec. 5)",
+        description="controller sample time [s]; source: paper Sec. 5 (200 Hz on the device)",
     )
 
     @model_validator(mode="after")
@@ -61,7 +68,8 @@ class SimulationParams(BaseModel):
 
 
 class TwinParams(BaseModel):
-    """Everything that defines the plant: device, drive train, sensors, wearer, load."""
+    """Everything that defines a run: device, drive train, sensors, wearer, load, air supply,
+    assist modes and the muscle-effort experiment."""
 
     model_config = _STRICT
     simulation: SimulationParams = SimulationParams()
@@ -74,6 +82,9 @@ class TwinParams(BaseModel):
     wearer: Wearer = Wearer()
     load: Load = Load()
     posture: PostureParams = PostureParams()
+    supply: SupplyParams = SupplyParams()
+    modes: ModeParams = ModeParams()
+    assist: AssistParams = AssistParams()
 
     @field_validator("wearer", mode="before")
     @classmethod
@@ -141,6 +152,13 @@ def with_overrides(
     return parse_params(data, source)
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else _toml_value(key)
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -152,7 +170,52 @@ def _toml_value(value: Any) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, BaseModel):
+        items = (f"{k} = {_toml_value(getattr(value, k))}" for k in type(value).model_fields)
+        return "{" + ", ".join(items) + "}"
     raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def _comment(lines: list[str], text: str) -> None:
+    lines.extend(f"# {chunk}" for chunk in _wrap(text))
+
+
+def _is_table(value: Any) -> bool:
+    return isinstance(value, (BaseModel, dict))
+
+
+def _section(lines: list[str], path: str, model: BaseModel, description: str = "") -> None:
+    """``[path]`` with the plain fields of ``model``, then its models and mappings as sub-tables."""
+    lines += ["", f"[{path}]"]
+    if description:
+        _comment(lines, description)
+    doc = (type(model).__doc__ or "").strip().splitlines()
+    if doc:
+        _comment(lines, doc[0])
+    fields = type(model).model_fields
+    for name, field in fields.items():
+        value = getattr(model, name)
+        if _is_table(value):
+            continue
+        _comment(lines, field.description or "")
+        if value is None:
+            lines.append(f"# {name} = (unset)")
+        elif isinstance(value, tuple) and value and isinstance(value[0], BaseModel):
+            for sub, info in type(value[0]).model_fields.items():
+                _comment(lines, f"{sub}: {info.description or ''}")
+            lines.append(f"{name} = [")
+            lines += [f"    {_toml_value(v)}," for v in value]
+            lines.append("]")
+        else:
+            lines.append(f"{name} = {_toml_value(value)}")
+    for name, field in fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            _section(lines, f"{path}.{name}", value, field.description or "")
+        elif isinstance(value, dict):
+            lines += ["", f"[{path}.{name}]"]
+            _comment(lines, field.description or "")
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()]
 
 
 def to_toml(params: TwinParams | None = None) -> str:
@@ -163,20 +226,8 @@ def to_toml(params: TwinParams | None = None) -> str:
         "# Copy this file, edit what you need (any subset of fields is allowed) and pass it with",
         "# --params FILE. Generated by `upes-twin params`; do not edit the shipped copy by hand.",
     ]
-    for section in TwinParams.model_fields:
-        sub = getattr(params, section)
-        lines += ["", f"[{section}]"]
-        doc = (type(sub).__doc__ or "").strip().splitlines()
-        if doc:
-            lines.append(f"# {doc[0]}")
-        for name, field in type(sub).model_fields.items():
-            value = getattr(sub, name)
-            for chunk in _wrap(field.description or ""):
-                lines.append(f"# {chunk}")
-            if value is None:
-                lines.append(f"# {name} = (unset)")
-            else:
-                lines.append(f"{name} = {_toml_value(value)}")
+    for section, field in TwinParams.model_fields.items():
+        _section(lines, section, getattr(params, section), field.description or "")
     return "\n".join(lines) + "\n"
 
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS, SIDES
+from upes_twin.plant.load import Load
 from upes_twin.plant.pma import PmaParams
 from upes_twin.resources import model_dir
 from upes_twin.wearer.anthropometry import (
@@ -48,8 +48,6 @@ LIMB_DENSITY_KG_M3 = 1100.0
 #: Hand box half breadth and half thickness as fractions of the hand length (estimates, drawing).
 HAND_HALF_BREADTH_FRACTION = 0.235
 HAND_HALF_THICKNESS_FRACTION = 0.08
-#: Default grip point beyond the wrist [m]: about half the default wearer's hand (0.5 x 0.189 m).
-GRIP_DISTANCE_M = 0.095
 #: The held tube (drawn and used for the load's inertia): radius [m], length [m] (estimates).
 TUBE_RADIUS_M = 0.025
 TUBE_LENGTH_M = 0.30
@@ -57,33 +55,6 @@ TUBE_LENGTH_M = 0.30
 _LINK_HALF_DEPTH_M = 0.015
 _LINK_HALF_THICKNESS_M = 0.004
 _TORSO_HALF_DEPTH_M = 0.09
-
-
-class Load(BaseModel):
-    """What each hand holds: a tube gripped at a distance ``lh_m`` beyond the wrist."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    mass_kg: float = Field(
-        0.0,
-        ge=0,
-        le=20,
-        description="mass held in EACH hand, m_L [kg] (paper Eq. 3; the paper's test: 4 kg)",
-    )
-    lh_m: float = Field(
-        GRIP_DISTANCE_M,
-        ge=0,
-        le=0.5,
-        description="grip point (the load's COM) beyond the wrist along the forearm, L_h [m] "
-        "(paper Eq. 3; default: estimate, half the default wearer's hand length)",
-    )
-
-
-#: Named loads: empty hands and the paper's foundry task (a ~4 kg long tube held at the wrist).
-LOADS: dict[str, Load] = {
-    "none": Load(mass_kg=0.0),
-    "tube_4kg": Load(mass_kg=4.0, lh_m=GRIP_DISTANCE_M),
-}
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,6 +11,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from upes_twin.control import controller as registry
+from upes_twin.control.modes import ModeManager, ModeParams
 from upes_twin.errors import ConfigError, format_validation_error
 from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams
@@ -61,18 +62,20 @@ def _schedule(scn: Scenario, n: int, dt: float) -> list[tuple[int, int, float]]:
     return sorted(e for e in events if e[0] < n)
 
 
-def assist_mode_reference(scn: Scenario, t: np.ndarray, seed: int) -> np.ndarray:
+def assist_mode_reference(
+    scn: Scenario, t: np.ndarray, seed: int, base: ModeParams | None = None
+) -> np.ndarray:
     """Desired force, rate, acceleration (n, 4, 3) from the scenario's intent source and modes.
 
     The intent does not depend on the plant, so the whole reference is computed before the run,
     sample by sample as the device would; the source draws from its own stream of the run's seed.
+    The scenario's ``assist_modes.modes`` apply over ``base`` (the tree's ``[modes]``).
     """
     from upes_twin.control import intent
-    from upes_twin.control.modes import ModeManager, ModeParams
 
     spec = scn.assist_modes
     try:
-        manager = ModeManager(ModeParams(**spec.modes))
+        manager = ModeManager(ModeParams(**{**(base or ModeParams()).model_dump(), **spec.modes}))
     except ValidationError as err:
         raise ConfigError(format_validation_error(err, f"{scn.name}: assist_modes.modes")) from None
     source = intent.create(
@@ -110,7 +113,7 @@ def run(
     n = int(round(scn.duration_s / dt)) + 1
     t = np.arange(n) * dt
     desired = np.zeros((n, len(JOINTS), 3))
-    modes = assist_mode_reference(scn, t, seed) if scn.assist_modes else None
+    modes = assist_mode_reference(scn, t, seed, params.modes) if scn.assist_modes else None
     ctrls, names, gains = [], {}, {}
     for spec in scn.joint:
         j = JOINTS.index(spec.name)

@@ -23,13 +23,15 @@ class Wearer(BaseModel):
         1.75,
         gt=0,
         le=2.5,
-        description="body height H [m]; segment lengths scale with it (Winter 2009, Fig. 4.1)",
+        description="body height H [m]; segment lengths scale with it (Winter 2009, Fig. 4.1); "
+        "source: assumption, the default wearer of the bundled models (1.75 m)",
     )
     mass_kg: float = Field(
         70.0,
         gt=0,
         le=250,
-        description="body mass M [kg]; segment masses scale with it (Winter 2009, Table 4.1)",
+        description="body mass M [kg]; segment masses scale with it (Winter 2009, Table 4.1); "
+        "source: assumption, the default wearer of the bundled models (70 kg)",
     )
 
 

@@ -25,21 +25,23 @@ class PostureParams(BaseModel):
         20.0,
         ge=0,
         le=150,
-        description="shoulder flexion held during the tests [deg]; assumption: upper arm slightly "
+        description="shoulder flexion held during the tests [deg]; source: assumption: upper arm "
+        "slightly "
         "forward, the foundry posture of the paper's Table 5 (arm holding a tube at the wrist)",
     )
     elbow_deg: float = Field(
         90.0,
         ge=0,
         le=145,
-        description="elbow flexion held during the tests [deg]; assumption: forearm about "
+        description="elbow flexion held during the tests [deg]; source: assumption: forearm about "
         "horizontal, holding the tube at the wrist (paper Sec. 5.1)",
     )
     shoulder_stiffness: float = Field(
         50.0,
         gt=0,
         le=1000,
-        description="wearer's shoulder stiffness about the posture [N m/rad]; literature range "
+        description="wearer's shoulder stiffness about the posture [N m/rad]; source: literature "
+        "range "
         "for posture maintenance 20-100 N m/rad (Tsuji et al., Biol. Cybern. 72, 1995; "
         "Perreault et al., J. Biomech. 34, 2001)",
     )
@@ -47,20 +49,21 @@ class PostureParams(BaseModel):
         3.0,
         ge=0,
         le=100,
-        description="wearer's shoulder damping [N m s/rad]; literature range 1-5 N m s/rad "
+        description="wearer's shoulder damping [N m s/rad]; source: literature range 1-5 N m s/rad "
         "(Tsuji et al. 1995)",
     )
     elbow_stiffness: float = Field(
         30.0,
         gt=0,
         le=1000,
-        description="wearer's elbow stiffness about the posture [N m/rad]; literature range "
+        description="wearer's elbow stiffness about the posture [N m/rad]; source: literature "
+        "range "
         "10-60 N m/rad (Tsuji et al. 1995; Mussa-Ivaldi, Hogan and Bizzi, J. Neurosci. 5, 1985)",
     )
     elbow_damping: float = Field(
         2.0,
         ge=0,
         le=100,
-        description="wearer's elbow damping [N m s/rad]; literature range 0.5-3 N m s/rad "
+        description="wearer's elbow damping [N m s/rad]; source: literature range 0.5-3 N m s/rad "
         "(Tsuji et al. 1995)",
     )
