@@ -22,12 +22,16 @@ import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
-from upes_twin.control.controller import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS, joint_index
 from upes_twin.plant.jit import kernel
+from upes_twin.units import PA_PER_BAR
 
-PA_PER_BAR = 1e5
+#: Set-point input range of the VPPM [V]: 0-10 V (FESTO VPPM-6L-L-1-G18-0L6H datasheet, paper
+#: Table 2). Controllers clamp their output to it (they import it through
+#: :mod:`upes_twin.control.controller`); :func:`advance_joint` clamps what it is given.
+VOLTAGE_MIN_V = 0.0
+VOLTAGE_MAX_V = 10.0
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 FArray = NDArray[np.float64]
