@@ -81,7 +81,7 @@ def test_sweep_expands_every_combination():
             },
         }
     )
-    runs = expand_sweep(scn)
+    runs = list(expand_sweep(scn))
     assert len(runs) == 6
     masses = {scenario_params(r).load.mass_kg for r in runs}
     assert masses == {0.0, 2.0}

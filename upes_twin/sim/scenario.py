@@ -35,13 +35,15 @@ joints may follow assist modes switched by an intent source::
 from __future__ import annotations
 
 import itertools
+import math
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from upes_twin.errors import ConfigError, format_validation_error
-from upes_twin.joints import JOINTS
+from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams, load_params, read_toml, with_overrides
 from upes_twin.resources import scenario_dir
 from upes_twin.sim.trajectories import Segment
@@ -220,34 +222,91 @@ def scenario_params(scn: Scenario, where: Path | None = None) -> TwinParams:
     return with_overrides(params, plant_overrides, source) if plant_overrides else params
 
 
-def expand_sweep(scn: Scenario) -> list[Scenario]:
-    """One scenario per combination of the sweep's values (the scenario itself if none).
+def sweep_size(scn: Scenario) -> int:
+    """Number of runs of a scenario's sweep (1 without one), without expanding it."""
+    return math.prod(len(values) for values in scn.sweep.values())
+
+
+def sweep_points(scn: Scenario) -> Iterator[dict[str, Any]]:
+    """The swept keys and their values, one dict per run, lazily, in the order of the runs."""
+    keys = list(scn.sweep)
+    for values in itertools.product(*(scn.sweep[k] for k in keys)):
+        yield dict(zip(keys, values, strict=True))
+
+
+def check_sweep(scn: Scenario, where: Path | None = None, controller: str | None = None) -> None:
+    """ConfigError now, before the first run, naming the key and the value that would fail.
+
+    Each value of each key is checked once, on the scenario with only that value set (the cost is
+    the sum of the value lists' lengths, not their product): no NaN or infinity, then against the
+    field it sets: the seed, the gain of a driven joint (of ``controller`` if given, as
+    ``--controller`` would use it) or the parameter at a dotted path.
+    """
+    if not scn.sweep:
+        return
+    source = str(where) if where else scn.name
+    data = scn.model_dump()
+    data["sweep"] = {}
+    base = parse_scenario(data, source)
+    params = None
+    for key, values in scn.sweep.items():
+        for value in values:
+            try:
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ConfigError("not a finite number")
+                if key.startswith("joint."):
+                    _check_gain(data, key, value, controller)
+                elif key == "seed":
+                    parse_scenario({**data, "seed": value})
+                else:
+                    params = params or scenario_params(base, where)
+                    with_overrides(params, {key: value})
+            except ConfigError as err:
+                raise ConfigError(f"{source}: sweep {key!r} = {value!r}: {err}") from None
+
+
+def _check_gain(data: dict[str, Any], key: str, value: Any, controller: str | None) -> None:
+    from upes_twin.control import controller as registry
+
+    spec = _swept_joint(data, key)
+    name = controller or spec["controller"] or data["controller"]
+    gain = key.split(".")[3]
+    registry.controller_params(name, joint_kind(spec["name"]), {**spec["gains"], gain: value})
+
+
+def _swept_joint(data: dict[str, Any], key: str) -> dict[str, Any]:
+    """The joint entry of ``data`` that a "joint.<driven joint>.gains.<gain>" key sets."""
+    _, joint, field, gain = (key.split(".") + ["", "", ""])[:4]
+    spec = next((j for j in data["joint"] if j["name"] == joint), None)
+    if spec is None or field != "gains" or not gain or key.count(".") != 3:
+        raise ConfigError("expected joint.<driven joint>.gains.<gain>")
+    return spec
+
+
+def expand_sweep(scn: Scenario) -> Iterator[Scenario]:
+    """One scenario per combination of the sweep's values (the scenario itself if none), lazily:
+    a sweep of a million runs is not built at once. :func:`check_sweep` checks the values first.
 
     A sweep key is a dotted parameter path ("load.mass_kg") or a gain of a driven joint
     ("joint.left_shoulder.gains.kp"), or "seed".
     """
     if not scn.sweep:
-        return [scn]
-    keys = list(scn.sweep)
-    runs = []
-    for values in itertools.product(*(scn.sweep[k] for k in keys)):
+        yield scn
+        return
+    for point in sweep_points(scn):
         data = scn.model_dump()
         data["sweep"] = {}
-        label = []
-        for key, value in zip(keys, values, strict=True):
-            label.append(f"{key.split('.')[-1]}={value}")
+        for key, value in point.items():
             if key == "seed":
                 data["seed"] = value
             elif key.startswith("joint."):
-                _, joint, field, gain = (key.split(".") + ["", "", ""])[:4]
-                spec = next((j for j in data["joint"] if j["name"] == joint), None)
-                if spec is None or field != "gains" or not gain:
-                    raise ConfigError(
-                        f"{scn.name}: sweep {key!r}: expected joint.<driven joint>.gains.<gain>"
-                    )
-                spec["gains"][gain] = value
+                try:
+                    spec = _swept_joint(data, key)
+                except ConfigError as err:
+                    raise ConfigError(f"{scn.name}: sweep {key!r}: {err}") from None
+                spec["gains"][key.split(".")[3]] = value
             else:
                 data["overrides"] = {**data["overrides"], key: value}
-        data["name"] = f"{scn.name}[{','.join(label)}]"
-        runs.append(parse_scenario(data, scn.name))
-    return runs
+        label = ",".join(f"{key.split('.')[-1]}={value}" for key, value in point.items())
+        data["name"] = f"{scn.name}[{label}]"
+        yield parse_scenario(data, scn.name)
