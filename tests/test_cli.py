@@ -109,7 +109,8 @@ def test_batch_reports_a_failing_scenario_and_runs_the_others(tmp_path):
         'trajectory = [{kind = "quintic", tf = 1.0, to = 50.0}]\n'
     )
     proc = cli("batch", str(bad), str(good), "--out", str(tmp_path / "o"), "--jobs", "2", "--quiet")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1, proc.stderr  # a run failed
+    assert "1 of 2 run(s) failed" in proc.stdout.strip().splitlines()[-1]
     rows = json.loads((tmp_path / "o" / "summary.json").read_text())
     status = {r["scenario"]: r["status"] for r in rows}
     assert status == {"bad_gain": "failed", "good": "ok"}

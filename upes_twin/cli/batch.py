@@ -3,31 +3,81 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
-import sys
+import signal
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from upes_twin.cli.common import check_writable, json_out, safe_name
-from upes_twin.errors import ConfigError
 from upes_twin.files import atomic_write
+
+#: Runs that ``batch --dry-run`` lists.
+DRY_RUN_SHOWN = 5
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from upes_twin.experiments.report import table
-    from upes_twin.sim.batch import Job, run_many, summary_rows, write_summary
-    from upes_twin.sim.scenario import expand_sweep, load_scenario
+    from upes_twin.sim.batch import Interrupted, discard_unfinished, interrupted, run_many
+    from upes_twin.sim.scenario import check_sweep, load_scenario, sweep_size
 
     out_dir = Path(args.out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"--out {out_dir}: exists and is not a directory")
-    jobs = []
-    for name in args.scenarios:
-        scn, path = load_scenario(name)
+    loaded = [load_scenario(name) for name in args.scenarios]
+    for scn, path in loaded:
+        check_sweep(scn, path, args.controller)
+    total = sum(sweep_size(scn) for scn, _ in loaded)
+    if args.dry_run:
+        print(f"{total} run(s)")
+        for name, point in itertools.islice(_points(loaded), DRY_RUN_SHOWN):
+            print(f"  {name}  " + " ".join(f"{k}={v!r}" for k, v in point.items()))
+        if total > DRY_RUN_SHOWN:
+            print(f"  ... and {total - DRY_RUN_SHOWN} more")
+        return 0
+    check_writable(out_dir, directory=True)
+    print(f"batch: {total} run(s), writing into {out_dir}", flush=True)
+    since = time.time()
+    try:
+        outcomes = run_many(_jobs(loaded, args, out_dir), args.jobs, not args.quiet, total=total)
+        stopped = False
+    except Interrupted as stop:
+        discard_unfinished((job for _, job in stop.unfinished), since)
+        merged = stop.done + [(i, interrupted(job)) for i, job in stop.unfinished]
+        outcomes = [o for _, o in sorted(merged, key=lambda x: x[0])]
+        stopped = True
+    return _report_batch(outcomes, out_dir, total, stopped)
+
+
+def _points(loaded: list[tuple[Any, Path]]) -> Iterator[tuple[str, dict[str, Any]]]:
+    """(run name, swept values) of every run, lazily."""
+    from upes_twin.sim.scenario import expand_sweep, sweep_points
+
+    for scn, _ in loaded:
+        points = sweep_points(scn) if scn.sweep else iter([{}])
+        for variant, point in zip(expand_sweep(scn), points, strict=True):
+            yield variant.name, point
+
+
+def _jobs(loaded: list[tuple[Any, Path]], args: argparse.Namespace, out_dir: Path) -> Iterator[Any]:
+    """One job per run, lazily."""
+    from upes_twin.sim.batch import Job
+    from upes_twin.sim.scenario import expand_sweep
+
+    for scn, path in loaded:
         for variant in expand_sweep(scn):
             rrd = str(out_dir / f"{safe_name(variant.name)}.rrd") if args.rrd else None
-            jobs.append(Job(variant.model_dump(), str(path), args.controller, args.seed, rrd))
-    outcomes = run_many(jobs, args.jobs, progress=not args.quiet)
-    csv_path, json_path = write_summary(outcomes, out_dir)
+            yield Job(variant.model_dump(), str(path), args.controller, args.seed, rrd)
+
+
+def _report_batch(outcomes: list[Any], out_dir: Path, total: int, stopped: bool) -> int:
+    """Summary files, the table and the last line; the exit code (0 all ok, 1 any failed, 130
+    interrupted)."""
+    from upes_twin.experiments.report import table
+    from upes_twin.sim.batch import summary_rows, write_summary
+
+    with _no_ctrl_c():  # the summary is written whole, to match the files beside it
+        csv_path, json_path = write_summary(outcomes, out_dir)
     rows = summary_rows(outcomes)
     print(
         table(
@@ -46,25 +96,64 @@ def cmd_batch(args: argparse.Namespace) -> int:
         )
     )
     print(f"wrote {csv_path} and {json_path}")
-    failed = sum(not o.ok for o in outcomes)
+    ok = sum(o.ok for o in outcomes)
+    cut = sum(o.interrupted for o in outcomes)
+    failed = len(outcomes) - ok - cut
+    if stopped:
+        print(
+            f"batch: interrupted: {ok + failed} of {total} run(s) finished ({ok} ok, {failed} "
+            f"failed), {cut} stopped or dropped from the queue, {total - len(outcomes)} not "
+            "started; the summary lists the finished and the stopped ones"
+        )
+        return 130
     if failed:
-        print(f"{failed} of {len(outcomes)} run(s) failed; see the error column", file=sys.stderr)
+        print(f"batch: {failed} of {total} run(s) failed; see the error column of {csv_path}")
+        return 1
+    print(f"batch: all {total} run(s) ok")
     return 0
+
+
+@contextmanager
+def _no_ctrl_c() -> Iterator[None]:
+    """Ctrl-C ignored meanwhile (the work it could stop is done; what is written is written
+    whole)."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from upes_twin.experiments.report import reproduction_tables
     from upes_twin.experiments.reproduce import reproduce
+    from upes_twin.sim.batch import Interrupted
 
     check_writable(args.json)
+    check_writable(args.out, directory=True)
     out_dir = Path(args.out) if args.out else None
-    report = reproduce(out_dir, args.jobs, progress=not args.quiet, assist=not args.no_assist)
-    print(reproduction_tables(report))
-    json_out(args.json, report)
-    if out_dir:
-        atomic_write(out_dir / "report.json", json.dumps(report, indent=2) + "\n")
-        atomic_write(out_dir / "report.txt", reproduction_tables(report) + "\n")
-        print(f"wrote {out_dir}/report.json, report.txt and one .rrd per experiment")
+    since = time.time()
+    try:
+        report = reproduce(out_dir, args.jobs, progress=not args.quiet, assist=not args.no_assist)
+    except Interrupted:
+        stale = ""
+        if out_dir and any(p.stat().st_mtime >= since for p in out_dir.glob("*.rrd")):
+            # an earlier report would no longer describe the recordings beside it
+            old = [out_dir / n for n in ("report.json", "report.txt") if (out_dir / n).exists()]
+            for path in old:
+                path.unlink()
+            if old:
+                stale = f"; removed the earlier {' and '.join(p.name for p in old)} in {out_dir}, "
+                stale += "whose recordings were rewritten"
+        print(f"reproduce: interrupted, no report written{stale}")
+        return 130
+    with _no_ctrl_c():  # the report files are written whole
+        print(reproduction_tables(report))
+        json_out(args.json, report)
+        if out_dir:
+            atomic_write(out_dir / "report.json", json.dumps(report, indent=2) + "\n")
+            atomic_write(out_dir / "report.txt", reproduction_tables(report) + "\n")
+            print(f"wrote {out_dir}/report.json, report.txt and one .rrd per experiment")
     return 0
 
 
@@ -78,6 +167,11 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", help="use this controller on every driven joint")
     p.add_argument("--seed", type=int, help="override every scenario's seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="check the scenarios and sweeps, print the number of runs and the first few; run none",
+    )
     p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("reproduce", help="Tables 4 and 6 and the jump tests, paper vs twin")

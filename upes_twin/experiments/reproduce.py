@@ -7,6 +7,7 @@ claims and says plainly where the twin does not reproduce them.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,7 @@ from typing import Any
 from upes_twin.control.controller import controller_params
 from upes_twin.errors import ConfigError
 from upes_twin.joints import joint_kind
-from upes_twin.sim.batch import Job, Outcome, run_many
+from upes_twin.sim.batch import Interrupted, Job, Outcome, discard_unfinished, run_many
 from upes_twin.sim.scenario import bundled, load_scenario
 
 #: Twin within this factor of the paper's value, either way, counts as reproduced (issue #4).
@@ -172,9 +173,17 @@ def reproduce(
     assist: bool = True,
 ) -> dict[str, Any]:
     """Run every experiment (and the variant) and build the report; ``assist`` adds the muscle-
-    effort family of Sec. 5.3 (Fig. 18, Eq. 41) as the "assist" section."""
+    effort family of Sec. 5.3 (Fig. 18, Eq. 41) as the "assist" section.
+
+    Ctrl-C raises :class:`~upes_twin.sim.batch.Interrupted`; what the stopped runs left of their
+    .rrd files in ``out_dir`` is cleaned up first."""
     main, variant = experiment_jobs(out_dir), experiment_jobs(out_dir, variant=True)
-    outcomes = run_many(main + variant, processes, progress)
+    since = time.time()
+    try:
+        outcomes = run_many(main + variant, processes, progress)
+    except Interrupted as stop:
+        discard_unfinished((job for _, job in stop.unfinished), since)
+        raise
     report = build_report(outcomes[: len(main)])
     pid = [o for o in outcomes[: len(main)] if "pid" in o.controllers.values()]
     report["variant_bandwidth_leso"] = {

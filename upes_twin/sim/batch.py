@@ -3,20 +3,29 @@
 from __future__ import annotations
 
 import csv
+import glob
+import itertools
 import json
 import os
+import signal
+import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Iterator, Sequence, Sized
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from tqdm import tqdm
 
 from upes_twin.errors import ConfigError
 from upes_twin.files import atomic_write
+
+A = TypeVar("A")
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -42,6 +51,7 @@ class Outcome:
     paper: dict[str, Any] = field(default_factory=dict)
     error: str = ""
     rrd: str | None = None
+    interrupted: bool = False  #: stopped by Ctrl-C before it finished
 
 
 def run_job(job: Job) -> Outcome:
@@ -81,40 +91,239 @@ def run_job(job: Job) -> Outcome:
         )
 
 
+#: After the first Ctrl-C, how long the runs in progress may take to finish before their workers
+#: are ended [s]: a run about to end is kept, and the command still stops within seconds.
+GRACE_S = 3.0
+
+#: Jobs handed to the pool per worker process at a time: each worker has its next job queued,
+#: and a stream of a million jobs is never held at once.
+WINDOW_PER_PROCESS = 2
+
+#: How often the parent looks for a Ctrl-C while it waits for results [s].
+POLL_S = 0.1
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C stopped :func:`pool_map`: the results that finished and the arguments that did not
+    (those handed to the pool; the rest of the stream was never read)."""
+
+    def __init__(self, done: list[tuple[int, Any]], unfinished: list[tuple[int, Any]]) -> None:
+        super().__init__()
+        self.done = done  #: (input index, result), in input order
+        self.unfinished = unfinished  #: (input index, argument), in input order
+
+
+def _init_worker() -> None:
+    """Worker set-up: Ctrl-C is the parent's to handle (it ends the workers); one BLAS thread where
+    the worker imports numpy afresh (a forked worker has the parent's, set by the command)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+@contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT held back (not lost) in this thread and in the processes it forks meanwhile: a
+    Ctrl-C while a worker starts reaches the parent only, after the block."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+class _CtrlC:
+    """While installed, Ctrl-C is counted instead of raising KeyboardInterrupt wherever the main
+    thread happens to be (which could drop a result or a job on the floor)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self._previous: Any = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.count += 1
+
+    def __enter__(self) -> _CtrlC:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def pool_map(
+    fn: Callable[[A], R],
+    args: Iterable[A],
+    processes: int | None = None,
+    *,
+    total: int | None = None,
+    progress: bool = True,
+    unit: str = "run",
+    describe: Callable[[R], str] | None = None,
+    on_done: Callable[[R], None] | None = None,
+    in_process: bool = True,
+) -> list[R]:
+    """``fn`` over a stream of arguments in ``processes`` worker processes (default: one per core),
+    with a progress bar; the results in the input order.
+
+    ``fn`` and the arguments must be picklable. The stream is read as workers free up (at most
+    :data:`WINDOW_PER_PROCESS` jobs per worker in flight). ``total`` (default ``len(args)`` if it
+    has one) sizes the bar and caps the workers; ``describe(result)`` is shown beside the bar and
+    ``on_done(result)`` called as each result arrives. With one process ``fn`` runs in this
+    process unless ``in_process`` is False.
+
+    Ctrl-C raises :class:`Interrupted`: queued jobs are dropped, the running ones get
+    :data:`GRACE_S` to finish (a second Ctrl-C: none), then their workers are killed; no worker
+    outlives the call.
+    """
+    if total is None and isinstance(args, Sized):
+        total = len(args)
+    processes = max(1, min(processes or os.cpu_count() or 1, total or sys.maxsize))
+    bar = tqdm(total=total, unit=unit, disable=not progress, dynamic_ncols=True)
+    done: dict[int, R] = {}
+
+    def finished(i: int, result: R) -> None:
+        done[i] = result
+        if describe:
+            bar.set_postfix_str(describe(result), refresh=False)
+        bar.update(1)
+        if on_done:
+            on_done(result)
+
+    try:
+        if processes == 1 and in_process:
+            _map_here(fn, args, finished)
+        else:
+            _map_pool(fn, args, processes, finished)
+    except Interrupted as stop:
+        stop.done = [(i, done[i]) for i in sorted(done)]
+        raise
+    finally:
+        bar.close()
+    return [done[i] for i in sorted(done)]
+
+
+def _map_here(fn: Callable[[A], R], args: Iterable[A], finished: Callable[[int, R], None]) -> None:
+    current: list[tuple[int, A]] = []
+    try:
+        for i, arg in enumerate(args):
+            current = [(i, arg)]
+            finished(i, fn(arg))
+            current = []
+    except KeyboardInterrupt:
+        raise Interrupted([], current) from None
+
+
+def _map_pool(
+    fn: Callable[[A], R],
+    args: Iterable[A],
+    processes: int,
+    finished: Callable[[int, R], None],
+) -> None:
+    stream = enumerate(args)
+    running: dict[Future[R], tuple[int, A]] = {}
+    pool = ProcessPoolExecutor(max_workers=processes, initializer=_init_worker)
+    try:
+        with _CtrlC() as ctrl_c:
+            for i, arg in itertools.islice(stream, WINDOW_PER_PROCESS * processes):
+                with _sigint_blocked():  # the first submit forks the workers
+                    running[pool.submit(fn, arg)] = (i, arg)
+                if ctrl_c.count:
+                    break
+            while running and not ctrl_c.count:
+                ready, _ = wait(running, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                for fut in ready:
+                    finished(running.pop(fut)[0], fut.result())
+                for i, arg in itertools.islice(stream, len(ready)):
+                    running[pool.submit(fn, arg)] = (i, arg)
+            if running:  # stopped by Ctrl-C (else the stream is done, and so is the work)
+                _stop(pool, running, finished, ctrl_c)
+                raise Interrupted([], sorted(running.values(), key=lambda x: x[0]))
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _stop(
+    pool: ProcessPoolExecutor,
+    running: dict[Future[Any], tuple[int, Any]],
+    finished: Callable[[int, Any], None],
+    ctrl_c: _CtrlC,
+) -> None:
+    """Drop the queued jobs, give the running ones :data:`GRACE_S` (none after a second Ctrl-C),
+    kill the workers; results that arrived meanwhile go to ``finished`` and out of ``running``."""
+    workers = list(pool._processes.values())  # no public handle on the workers
+    pool.shutdown(wait=False, cancel_futures=True)
+    end = time.monotonic() + GRACE_S
+    while ctrl_c.count < 2 and time.monotonic() < end and not all(f.done() for f in running):
+        wait(running, timeout=POLL_S)
+    for proc in workers:
+        proc.kill()
+    for proc in workers:
+        proc.join()
+    for fut in list(running):
+        if fut.done() and not fut.cancelled() and fut.exception() is None:
+            finished(running.pop(fut)[0], fut.result())
+
+
 def run_many(
-    jobs: Sequence[Job],
+    jobs: Iterable[Job],
     processes: int | None = None,
     progress: bool = True,
     on_done: Callable[[Outcome], None] | None = None,
     in_process: bool = True,
+    total: int | None = None,
 ) -> list[Outcome]:
-    """Run jobs in ``processes`` worker processes (default: one per core), in the input order.
+    """Run jobs with :func:`pool_map` (a stream of jobs is read as workers free up), in the input
+    order. On Ctrl-C :class:`Interrupted` carries the finished outcomes and the unfinished jobs.
 
     With one process the jobs run in this process unless ``in_process`` is False (the benchmark
     compares worker pools of every size on equal terms).
     """
-    processes = max(1, min(processes or os.cpu_count() or 1, len(jobs) or 1))
-    results: list[Outcome | None] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), unit="run", disable=not progress, dynamic_ncols=True)
-    if processes == 1 and in_process:
-        for i, job in enumerate(jobs):
-            results[i] = run_job(job)
-            _done(bar, results[i], on_done)
-    else:
-        with ProcessPoolExecutor(max_workers=processes) as pool:
-            futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                _done(bar, results[futures[fut]], on_done)
-    bar.close()
-    return [r for r in results if r is not None]
+    return pool_map(
+        run_job,
+        jobs,
+        processes,
+        total=total,
+        progress=progress,
+        describe=lambda o: f"{o.name}: {'ok' if o.ok else 'FAILED'}",
+        on_done=on_done,
+        in_process=in_process,
+    )
 
 
-def _done(bar: tqdm, outcome: Outcome, on_done: Callable[[Outcome], None] | None) -> None:
-    bar.set_postfix_str(f"{outcome.name}: {'ok' if outcome.ok else 'FAILED'}", refresh=False)
-    bar.update(1)
-    if on_done:
-        on_done(outcome)
+def interrupted(job: Job) -> Outcome:
+    """The outcome of a job that Ctrl-C stopped before it finished."""
+    return Outcome(
+        str(job.scenario.get("name", "?")),
+        False,
+        0.0,
+        error="stopped by Ctrl-C before it finished",
+        interrupted=True,
+    )
+
+
+def discard_unfinished(jobs: Iterable[Job], since: float) -> None:
+    """After Ctrl-C, what the killed workers of unfinished jobs left of their .rrd files: the
+    temporary files are removed, a recording finished after ``since`` (a time.time()) whose run
+    was never reported is removed, and an older recording that was renamed aside while being
+    replaced (:func:`upes_twin.files.move_into_place`) is put back."""
+    for job in jobs:
+        if not job.rrd:
+            continue
+        path = Path(job.rrd)
+        pattern = f".{glob.escape(path.name)}.*.tmp"
+        for tmp in path.parent.glob(pattern):
+            tmp.unlink(missing_ok=True)
+        if path.is_file() and path.stat().st_mtime >= since:
+            path.unlink()
+        for old in path.parent.glob(pattern + ".old"):
+            if path.exists():
+                old.unlink(missing_ok=True)
+            else:
+                old.rename(path)
 
 
 def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
@@ -127,7 +336,7 @@ def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
                     "scenario": out.name,
                     "joint": "",
                     "controller": "",
-                    "status": "failed",
+                    "status": "interrupted" if out.interrupted else "failed",
                     "error": out.error,
                     "seconds": round(out.seconds, 3),
                 }
