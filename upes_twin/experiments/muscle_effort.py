@@ -46,22 +46,20 @@ sample, so a cell's result does not depend on which worker ran it.
 
 from __future__ import annotations
 
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from tqdm import tqdm
 
 from upes_twin.control import controller as registry
 from upes_twin.joints import JOINTS, SIDES, joint_kind
 from upes_twin.params import TwinParams, with_overrides
 from upes_twin.plant.model import PULLEY_RADIUS_M, Load, build_model, build_spec
 from upes_twin.plant.twin import Twin
+from upes_twin.sim.batch import pool_map
 from upes_twin.sim.trajectories import quintic_profile
 from upes_twin.wearer.anthropometry import Wearer
 from upes_twin.wearer.emg import EmgParams, benefit, iemg, synthesize
@@ -482,7 +480,9 @@ def run_cell(
     )
 
 
-def _run_cell_job(job: tuple[int, float, AssistParams, np.random.SeedSequence, TwinParams | None]):
+def _run_cell_job(
+    job: tuple[int, float, AssistParams, np.random.SeedSequence, TwinParams | None],
+) -> CellResult:
     return run_cell(*job)
 
 
@@ -492,26 +492,13 @@ def run_family(
     processes: int | None = None,
     progress: bool = True,
 ) -> list[CellResult]:
-    """Every (subject, load) cell, in ``processes`` worker processes (default: one per core)."""
+    """Every (subject, load) cell, in ``processes`` worker processes (default: one per core), with
+    :func:`upes_twin.sim.batch.pool_map` (Ctrl-C: :class:`~upes_twin.sim.batch.Interrupted`)."""
     params = params or AssistParams()
     cells = [(s, m) for s in params.subjects for m in params.loads_kg]
     seeds = np.random.SeedSequence(params.seed).spawn(len(cells))
     jobs = [(s, m, params, ss, base) for (s, m), ss in zip(cells, seeds, strict=True)]
-    processes = max(1, min(processes or os.cpu_count() or 1, len(jobs)))
-    results: list[CellResult | None] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), unit="cell", disable=not progress, dynamic_ncols=True)
-    if processes == 1:
-        for i, job in enumerate(jobs):
-            results[i] = _run_cell_job(job)
-            bar.update(1)
-    else:
-        with ProcessPoolExecutor(max_workers=processes) as pool:
-            futures = {pool.submit(_run_cell_job, job): i for i, job in enumerate(jobs)}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                bar.update(1)
-    bar.close()
-    return [r for r in results if r is not None]
+    return pool_map(_run_cell_job, jobs, processes, progress=progress, unit="cell")
 
 
 def report_rows(cells: list[CellResult]) -> list[dict[str, Any]]:
