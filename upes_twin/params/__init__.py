@@ -141,6 +141,23 @@ def with_overrides(
     return parse_params(data, source)
 
 
+def merge_params(params: TwinParams, data: Mapping[str, Any], source: str = "") -> TwinParams:
+    """``params`` with a partial tree (a parameter file's contents) laid over it, validated.
+
+    Only the fields ``data`` names change: sections merge field by field, a preset name
+    (``wearer = "subject3"``) replaces its whole section.
+    """
+
+    def merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+        out = dict(base)
+        for key, value in over.items():
+            both = isinstance(value, Mapping) and isinstance(base.get(key), dict)
+            out[key] = merge(base[key], value) if both else value
+        return out
+
+    return parse_params(merge(params.model_dump(), data), source)
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"

@@ -42,7 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from upes_twin.errors import ConfigError, format_validation_error
 from upes_twin.joints import JOINTS
-from upes_twin.params import TwinParams, load_params, read_toml, with_overrides
+from upes_twin.params import TwinParams, load_params, merge_params, read_toml, with_overrides
 from upes_twin.resources import scenario_dir
 from upes_twin.sim.trajectories import Segment
 
@@ -152,6 +152,8 @@ def resolve(name_or_path: str) -> Path:
     """A bundled scenario name or a path to a file; ConfigError listing the bundled ones."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ConfigError(f"{path}: is a directory, expected a scenario .toml file")
         if not path.is_file():
             raise ConfigError(f"{path}: file not found")
         return path
@@ -206,8 +208,14 @@ def load_scenario(name_or_path: str) -> tuple[Scenario, Path]:
     return parse_scenario(read_toml(path), str(path)), path
 
 
-def scenario_params(scn: Scenario, where: Path | None = None) -> TwinParams:
-    """The plant parameters of a scenario: its file, wearer, load and overrides applied."""
+def scenario_params(
+    scn: Scenario, where: Path | None = None, params_file: str | Path | None = None
+) -> TwinParams:
+    """The plant parameters of a run, in layers, each changing only the fields it names.
+
+    Defaults, then the scenario (its own parameter file, wearer, load and overrides, in that
+    order), then ``params_file`` (``run --params``).
+    """
     source = str(where) if where else scn.name
     base = load_params((where.parent if where else Path()) / scn.params if scn.params else None)
     over: dict[str, Any] = {}
@@ -217,7 +225,11 @@ def scenario_params(scn: Scenario, where: Path | None = None) -> TwinParams:
         over["load"] = scn.load
     params = with_overrides(base, over, source) if over else base
     plant_overrides = {k: v for k, v in scn.overrides.items() if not k.startswith("joint.")}
-    return with_overrides(params, plant_overrides, source) if plant_overrides else params
+    if plant_overrides:
+        params = with_overrides(params, plant_overrides, source)
+    if params_file is not None:
+        params = merge_params(params, read_toml(params_file), str(params_file))
+    return params
 
 
 def expand_sweep(scn: Scenario) -> list[Scenario]:
