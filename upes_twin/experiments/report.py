@@ -39,25 +39,36 @@ def table(headers: list[str], rows: Iterable[list[Any]]) -> str:
 
 
 def metrics_table(
-    metrics: Mapping[str, Mapping[str, Any]], paper: Mapping[str, Any] | None = None
+    metrics: Mapping[str, Mapping[str, Any]],
+    paper: Mapping[str, Any] | None = None,
+    controllers: Mapping[str, str] | None = None,
+    not_comparable: str | None = None,
 ) -> str:
-    """Metrics per joint; with the paper's values beside the twin's when given."""
+    """Metrics per joint and the controller that ran it.
+
+    With ``paper``, the paper's values beside the twin's; with ``not_comparable`` (why the run
+    is not the paper's experiment), a paper column saying "not comparable" and the reason
+    under the table.
+    """
     keys = [k for k in (*TRACKING_KEYS, *JUMP_KEYS) if any(k in m for m in metrics.values())]
-    headers = ["joint"]
+    headers = ["joint"] + (["controller"] if controllers else [])
     for k in keys:
         if paper and k in paper:
             headers += [f"{HEADERS[k]} paper", f"{HEADERS[k]} twin"]
         else:
             headers.append(HEADERS[k])
+    if not_comparable:
+        headers.append("paper")
     rows = []
     for joint, m in metrics.items():
-        row: list[Any] = [joint]
+        row: list[Any] = [joint] + ([controllers.get(joint)] if controllers else [])
         for k in keys:
             if paper and k in paper:
                 row.append(paper[k])
             row.append(m.get(k))
-        rows.append(row)
-    return table(headers, rows)
+        rows.append(row + (["not comparable"] if not_comparable else []))
+    text = table(headers, rows)
+    return f"{text}\npaper: not comparable: {not_comparable}" if not_comparable else text
 
 
 def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
