@@ -39,6 +39,7 @@ def cmd_describe(args: argparse.Namespace) -> int:
 def cmd_params(args: argparse.Namespace) -> int:
     from upes_twin.params import load_params, to_toml
 
+    check_writable(args.out)
     text = to_toml(load_params(args.params))
     if args.out:
         atomic_write(Path(args.out), text)
@@ -59,11 +60,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    import rerun as rr
+
     from upes_twin.viewer.recording import replay
 
     path = Path(args.file)
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a Rerun recording (.rrd)")
     if not path.is_file():
         raise ConfigError(f"{path}: file not found")
+    try:
+        rr.chunk.RrdReader(path)
+    except RuntimeError as err:
+        reason = str(err).splitlines()[0] if str(err) else "unreadable"
+        raise ConfigError(f"{path}: not a Rerun recording (.rrd): {reason}") from None
     return replay(path, web=args.web) or 0
 
 

@@ -1,7 +1,9 @@
 """The `upes-twin` command: list, run, reproduce, batch, bench, params, describe, replay.
 
-Exit codes: 0 success, 1 a run failed, 2 bad input (one line on stderr naming what is wrong, no
-traceback), 130 interrupted. Each command lives in its own module; this one parses and dispatches.
+Exit codes: 0 success, 1 a run failed (a controller plugin raised: one line naming it, the joint,
+the time and the file:line; or the output was cut off, as by `| head`), 2 bad input (one line on
+stderr naming what is wrong, no traceback), 130 interrupted. ``--debug`` adds the traceback. Each
+command lives in its own module; this one parses and dispatches.
 """
 
 from __future__ import annotations
@@ -10,10 +12,11 @@ import argparse
 import contextlib
 import os
 import sys
+import traceback
 from typing import NoReturn
 
 from upes_twin.cli import batch, info, run
-from upes_twin.errors import ConfigError
+from upes_twin.errors import ConfigError, ControllerFailure
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,6 +30,12 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand; each sets ``func``, the function that runs it."""
     parser = _Parser(prog="upes-twin", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--debug",
+        action="store_true",
+        help="on an error, print the Python traceback too (before the command: "
+        "upes-twin --debug run ...)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     info.add_parsers(sub)
     run.add_parser(sub)
@@ -45,14 +54,36 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "jobs", None) is not None and args.jobs < 1:
         parser.error(f"--jobs: must be >= 1 (got {args.jobs})")
+    return dispatch(args)
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    """Run ``args.func(args)`` with the exit codes and one-line errors of this module."""
+    debug = getattr(args, "debug", False)
     try:
         if getattr(args, "stdout", False):  # the .rrd stream owns stdout: text goes to stderr
             with contextlib.redirect_stdout(sys.stderr):
-                return args.func(args)
-        return args.func(args)
+                code = args.func(args)
+        else:
+            code = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
     except ConfigError as err:
+        if debug:
+            traceback.print_exc()
         sys.stderr.write(f"upes-twin: error: {err}\n")
         return 2
+    except ControllerFailure as err:
+        if debug:
+            traceback.print_exception(err.cause)
+        sys.stderr.write(f"upes-twin: error: {err}\n")
+        return 1
+    except BrokenPipeError:
+        # The reader left (`upes-twin list | head -1`): no traceback, and nothing more is written
+        # to the closed pipe (Python docs, "Note on SIGPIPE"). Exit 1: output was lost, and for
+        # `run` the files written after the table (--json) were not written.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write("upes-twin: interrupted\n")
         return 130

@@ -3,34 +3,43 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import socket
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from urllib.parse import quote, urlsplit
 
 from upes_twin.cli.common import check_writable, json_out
 from upes_twin.errors import ConfigError
 
+if TYPE_CHECKING:
+    from upes_twin.sim.scenario import Scenario
+
 
 def cmd_run(args: argparse.Namespace) -> int:
     from upes_twin.experiments.report import metrics_table
-    from upes_twin.params import load_params
+    from upes_twin.sim import provenance
     from upes_twin.sim.scenario import load_scenario, scenario_params
     from upes_twin.sim.simulation import run
 
-    scn, path = load_scenario(args.scenario)
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise ConfigError(f"--duration: must be > 0 s (got {args.duration})")
-        scn = scn.model_copy(update={"duration_s": args.duration})
-    params = load_params(args.params) if args.params else scenario_params(scn, path)
+    file_scn, path = load_scenario(args.scenario)
+    scn = _apply_flags(file_scn, args)
+    params = scenario_params(scn, path, args.params)
     check_writable(args.json, args.save)
-    print(f"{scn.name}: {scn.description}", flush=True)
+    if args.url and not (args.connect or args.serve or args.stdout):
+        args.connect = True  # --url names the viewer to connect to
+    if args.connect:
+        _probe_viewer(args.url or DEFAULT_CONNECT_URL)
+    if args.serve:
+        _probe_free(GRPC_PORT, WEB_VIEWER_PORT)
+    gains = {s.name: _gains(scn, s.name, args) for s in scn.joint}
+    paper, not_comparable = provenance.paper_comparison(file_scn, scn, params, gains)
+    print(_header(file_scn, scn, path, params, gains, args), flush=True)
     live = _live_stream(args, [j.name for j in scn.joint])
     kwargs = {
         "params": params,
-        "seed": args.seed,
-        "controller": args.controller,
         "progress": _progress_printer(scn.duration_s) if args.progress else None,
     }
     if live:
@@ -42,22 +51,181 @@ def cmd_run(args: argparse.Namespace) -> int:
         res = run_recorded(scn, path, Path(args.save), **kwargs)
     else:
         res = run(scn, path, **kwargs)
-    paper = scn.paper if scn.paper.get("table") in ("table4", "table6") else None
-    print(metrics_table(res.metrics, paper))
-    if live:
-        live.finish(res, args)
+    print(metrics_table(res.metrics, paper, res.controllers, not_comparable))
     if args.save:
         print(f"wrote {args.save}")
     json_out(
         args.json,
         {
-            "scenario": scn.name,
-            "seed": args.seed if args.seed is not None else scn.seed,
+            "scenario": scn.model_copy(update={"params": None}).model_dump(mode="json"),
+            "scenario_file": str(path),
+            "params_file": args.params,
+            "params": params.model_dump(mode="json"),
+            "seed": scn.seed,
+            "duration_s": scn.duration_s,
             "controllers": res.controllers,
+            "gains": res.gains,
             "metrics": res.metrics,
+            "paper": {
+                "table": file_scn.paper.get("table"),
+                "comparable": paper is not None,
+                "reason": not_comparable,
+                "values": paper,
+            }
+            if paper or not_comparable
+            else None,
+            "software": provenance.software(),
+            "git": provenance.git_state(),
         },
     )
+    if live:  # last: --serve keeps serving here until Ctrl-C
+        live.finish(res, args)
     return 0
+
+
+#: The flag that sets each Scenario field from the command line.
+_FLAGS = {"duration_s": "--duration", "seed": "--seed", "controller": "--controller"}
+
+
+def _apply_flags(scn: Scenario, args: argparse.Namespace) -> Scenario:
+    """The scenario with --duration, --seed and --controller applied, validated as a file is."""
+    from pydantic import ValidationError
+
+    from upes_twin.sim.scenario import Scenario
+
+    update: dict[str, Any] = {}
+    if args.duration is not None:
+        update["duration_s"] = args.duration
+    if args.seed is not None:
+        update["seed"] = args.seed
+    if args.controller:
+        from upes_twin.control.controller import controller_class
+
+        try:
+            controller_class(args.controller)
+        except ConfigError as err:
+            raise ConfigError(f"--controller: {err}") from None
+        update["controller"] = args.controller
+        update["joint"] = [{**j.model_dump(), "controller": args.controller} for j in scn.joint]
+    if not update:
+        return scn
+    try:
+        return Scenario.model_validate({**scn.model_dump(), **update})
+    except ValidationError as err:
+        first = err.errors()[0]
+        field = str(first["loc"][0]) if first["loc"] else ""
+        if field not in _FLAGS:
+            raise
+        raise ConfigError(
+            f"{_FLAGS[field]}: {first['msg']} (got {first.get('input')!r}); "
+            f"allowed: {_allowed(field)}"
+        ) from None
+
+
+def _allowed(field: str) -> str:
+    """The range of a Scenario field in words, from its pydantic constraints."""
+    from upes_twin.sim.scenario import Scenario
+
+    info = Scenario.model_fields[field]
+    kind = "an integer" if info.annotation is int else "a finite number"
+    words = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+    bounds = [
+        f"{op} {getattr(m, name)}"
+        for m in info.metadata
+        for name, op in words.items()
+        if getattr(m, name, None) is not None
+    ]
+    return f"{kind} {' and '.join(bounds)}".strip() + (
+        f" ({info.description})" if info.description else ""
+    )
+
+
+def _gains(scn: Scenario, joint: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Gains of a driven joint as the run will use them (validated now, not mid-run)."""
+    from upes_twin.control.controller import controller_params
+    from upes_twin.joints import joint_kind
+
+    spec = next(s for s in scn.joint if s.name == joint)
+    name = scn.controller_of(spec)
+    where = f"{args.scenario}: joint {joint} gains"
+    return controller_params(name, joint_kind(joint), spec.gains, where).model_dump()
+
+
+def _header(
+    file_scn: Scenario,
+    scn: Scenario,
+    path: Path,
+    params: Any,
+    gains: dict[str, dict[str, Any]],
+    args: argparse.Namespace,
+) -> str:
+    """What is run: scenario, controller and gains per joint, seed, duration, wearer, load and
+    parameter file, and a note when the scenario defines a sweep."""
+    from upes_twin.plant.model import LOADS
+    from upes_twin.sim.provenance import params_diff, published_gains
+    from upes_twin.sim.scenario import scenario_params
+    from upes_twin.wearer.anthropometry import SUBJECTS
+
+    replaced = sorted({file_scn.controller_of(s) for s in file_scn.joint} - {args.controller})
+    if args.controller and replaced:
+        lines = [f"{scn.name} with --controller {args.controller} instead of {', '.join(replaced)}"]
+    else:
+        lines = [f"{scn.name}: {scn.description}"]
+    for spec in scn.joint:
+        name = scn.controller_of(spec)
+        published = published_gains(name, spec.name)
+        own = [k for k, v in gains[spec.name].items() if published.get(k) != v]
+        text = ", ".join(f"{k}={_num(v)}" for k, v in gains[spec.name].items())
+        note = f"overridden: {', '.join(own)}" if own else "published defaults"
+        lines.append(f"  {spec.name}: {name}, gains {text} ({note})")
+    wearer = next((k for k, v in SUBJECTS.items() if v == params.wearer), "custom")
+    load = next((k for k, v in LOADS.items() if v == params.load), "custom")
+    lines.append(
+        f"  seed {scn.seed}, duration {scn.duration_s:g} s; wearer {wearer} "
+        f"({params.wearer.height_m:g} m, {params.wearer.mass_kg:g} kg); load {load} "
+        f"({params.load.mass_kg:g} kg)"
+    )
+    if args.params:
+        diff = params_diff(scenario_params(scn, path), params)
+        lines.append(
+            f"  params file {args.params}: "
+            + (f"changes {', '.join(diff)}" if diff else "changes nothing over the scenario")
+        )
+    if scn.sweep:
+        runs = math.prod(len(v) for v in scn.sweep.values())  # counted, not expanded
+        lines.append(
+            f"  note: this runs the base case of a {runs}-run sweep "
+            f"({', '.join(scn.sweep)}); `upes-twin batch {args.scenario}` runs them all"
+        )
+    return "\n".join(lines)
+
+
+def _num(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+#: Where --connect looks for a viewer without --url: rerun's default gRPC URL (rerun-sdk 0.41,
+#: ``RecordingStream.connect_grpc``: "The default is `rerun+http://127.0.0.1:9876/proxy`").
+DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
+#: Seconds to wait for the viewer's TCP port to answer before giving up.
+CONNECT_TIMEOUT_S = 2.0
+
+
+def _probe_viewer(url: str) -> None:
+    """ConfigError unless something listens at the viewer URL (a plain TCP connect)."""
+    parts = urlsplit(url.replace("rerun+", "", 1))
+    try:
+        host, port = parts.hostname, parts.port or (443 if parts.scheme == "https" else 9876)
+    except ValueError:
+        host = None
+    if not host or parts.scheme not in ("http", "https", "rerun"):
+        raise ConfigError(f"--url: {url!r} is not a Rerun URL (e.g. {DEFAULT_CONNECT_URL})")
+    try:
+        socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError:
+        raise ConfigError(
+            f"no Rerun viewer at {url}; start one with `rerun` or use --save FILE.rrd"
+        ) from None
 
 
 #: Simulated seconds per chunk when streaming live (each chunk costs Rerun about 10 ms).
@@ -73,8 +241,23 @@ class _LiveStream:
         from upes_twin.viewer import recording
 
         self._recording = recording
-        rr.script_setup(args, "upes_twin", default_blueprint=recording.blueprint(driven))
-        self.rec = rr.get_global_data_recording()
+        bp = recording.blueprint(driven)
+        if args.serve:
+            rr.init("upes_twin", default_enabled=True, strict=True)
+            self.rec = rr.get_global_data_recording()
+            grpc = self.rec.serve_grpc(grpc_port=GRPC_PORT, default_blueprint=bp)
+            rr.serve_web_viewer(
+                web_port=WEB_VIEWER_PORT,
+                open_browser=bool(os.environ.get("DISPLAY")),
+                connect_to=grpc,
+            )
+            print(
+                f"serving the run live: open http://localhost:{WEB_VIEWER_PORT}/?url="
+                f"{quote(grpc, safe=':/')} in a browser, or run `rerun {grpc}` (Ctrl-C to stop)",
+                flush=True,
+            )
+        else:
+            self.rec = rr.script_setup(args, "upes_twin", default_blueprint=bp)
         self._scene = None
         self._started = False
 
@@ -93,14 +276,40 @@ class _LiveStream:
         rr.script_teardown(args)
 
 
+#: Ports of --serve's web viewer and of the gRPC server it reads from (rerun's defaults,
+#: ``rr.serve_web_viewer`` and ``RecordingStream.serve_grpc``).
+WEB_VIEWER_PORT = 9090
+GRPC_PORT = 9876
+
+
+def _probe_free(*ports: int) -> None:
+    """ConfigError if a port --serve needs is taken (rerun would log errors and drop the data)."""
+    for port in ports:
+        with socket.socket() as sock:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                sock.bind(("0.0.0.0", port))
+            except OSError:
+                raise ConfigError(
+                    f"--serve: port {port} is in use (another Rerun viewer or server?); stop it, "
+                    "or use --connect to stream to a running viewer, or --save FILE.rrd"
+                ) from None
+
+
 def _live_stream(args: argparse.Namespace, driven: list[str]) -> _LiveStream | None:
-    """A live stream if the Rerun flags ask for one; None for --save alone or --headless."""
+    """A live stream if the Rerun flags ask for one; None for --save alone or --headless.
+
+    No flag at all asks for a spawned viewer; without a display that is said in one line.
+    """
     if args.connect or args.serve or args.stdout:
         return _LiveStream(args, driven)
     if args.save or args.headless:
         return None
     if not os.environ.get("DISPLAY"):
-        print("no display: not spawning a viewer (use --save FILE.rrd to record the run)")
+        sys.stderr.write(
+            "no display: not spawning a Rerun viewer; record with --save FILE.rrd, watch in a "
+            "browser with --serve, or silence this with --headless\n"
+        )
         return None
     return _LiveStream(args, driven)
 
@@ -119,13 +328,30 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register run, with Rerun's own flags (--save, --connect, --serve, --stdout, --headless)."""
     import rerun as rr
 
-    p = sub.add_parser("run", help="run one scenario and print its metrics")
+    p = sub.add_parser(
+        "run",
+        help="run one scenario and print its metrics",
+        description="Run one scenario and print what ran and its metrics. The plant parameters "
+        "are layered, each layer changing only the fields it names: defaults, then the "
+        "scenario (its params file, wearer, load, overrides), then --params FILE, then the "
+        "flags. The paper's values are printed beside the twin's only for the paper's "
+        "experiment as published (its controller and gains, full duration, unchanged plant). "
+        "Without a Rerun flag a viewer is spawned; --headless runs without one.",
+    )
     p.add_argument("scenario", help="bundled scenario name or path to a .toml file")
     p.add_argument("--controller", help="use this controller on every driven joint")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--params", help="parameter file (TOML) instead of the scenario's")
-    p.add_argument("--duration", type=float, help="override the duration [s]")
-    p.add_argument("--json", help="write the metrics to this JSON file")
+    p.add_argument("--seed", type=int, help="override the scenario's seed (an integer >= 0)")
+    p.add_argument(
+        "--params",
+        help="parameter file (TOML) laid over the scenario's parameters: only the fields it "
+        "names change",
+    )
+    p.add_argument("--duration", type=float, help="override the duration [s] (> 0 and <= 3600)")
+    p.add_argument(
+        "--json",
+        help="write what redoes the run to this JSON file: resolved scenario and parameters, "
+        "gains, seed, versions, git commit, metrics",
+    )
     p.add_argument("--progress", action="store_true", help="print simulated time as it runs")
     rr.script_add_args(p)
     p.set_defaults(func=cmd_run)

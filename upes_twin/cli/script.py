@@ -4,34 +4,30 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 import rerun as rr
-
-from upes_twin.errors import ConfigError
 
 
 def parser(description: str) -> argparse.ArgumentParser:
     """An argparse parser with the run options and Rerun's own flags (rr.script_add_args)."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--controller", help="use this controller on every driven joint")
-    p.add_argument("--seed", type=int, help="override the scenario's seed")
-    p.add_argument("--params", help="parameter file (TOML)")
-    p.add_argument("--duration", type=float, help="override the duration [s]")
-    p.add_argument("--json", help="write the metrics to this JSON file")
+    p.add_argument("--seed", type=int, help="override the scenario's seed (an integer >= 0)")
+    p.add_argument("--params", help="parameter file (TOML) laid over the scenario's parameters")
+    p.add_argument("--duration", type=float, help="override the duration [s] (> 0 and <= 3600)")
+    p.add_argument("--json", help="write what redoes the run to this JSON file")
+    p.add_argument("--debug", action="store_true", help="on an error, print the traceback too")
     rr.script_add_args(p)
     return p
 
 
 def run_script(scenario: str, args: argparse.Namespace) -> int:
     """Run a bundled scenario as `upes-twin run` does, with the script's parsed arguments."""
+    from upes_twin.cli.main import dispatch
     from upes_twin.cli.run import cmd_run
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     args.scenario = scenario
     args.progress = True
-    try:
-        return cmd_run(args)
-    except ConfigError as err:
-        sys.stderr.write(f"error: {err}\n")
-        return 2
+    args.func = cmd_run
+    return dispatch(args)
