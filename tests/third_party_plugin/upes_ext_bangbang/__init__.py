@@ -45,3 +45,27 @@ class Hysteretic:
     def signals(self) -> tuple[float, ...]:
         """(1.0 when on, else 0.0)."""
         return (1.0 if self._on else 0.0,)
+
+
+class Failing(Hysteretic):
+    """The relay, whose update raises from ``fail_at_s`` on (a plugin with a bug)."""
+
+    class Params(Hysteretic.Params):
+        """Relay settings and when to fail."""
+
+        fail_at_s: float = Field(ge=0, description="first sample time that raises [s]; chosen")
+
+    DEFAULTS: ClassVar = {
+        kind: {**gains, "fail_at_s": 0.5} for kind, gains in Hysteretic.DEFAULTS.items()
+    }
+
+    def configure(self, params: Params, dt: float) -> None:
+        """Keep the settings and the failure time."""
+        self._fail_at = params.fail_at_s
+        super().configure(params, dt)
+
+    def update(self, t: float, y: float, xd: float, vd: float, ad: float) -> float:
+        """The relay's voltage [V] until ``fail_at_s``, then ValueError."""
+        if t >= self._fail_at:
+            raise ValueError(f"measured force {y:.1f} N out of range")
+        return super().update(t, y, xd, vd, ad)
