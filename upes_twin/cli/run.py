@@ -160,7 +160,7 @@ def _header(
 ) -> str:
     """What is run: scenario, controller and gains per joint, seed, duration, wearer, load and
     parameter file, and a note when the scenario defines a sweep."""
-    from upes_twin.plant.model import LOADS
+    from upes_twin.plant.load import LOADS
     from upes_twin.sim.provenance import params_diff, published_gains
     from upes_twin.sim.scenario import scenario_params
     from upes_twin.wearer.anthropometry import SUBJECTS
