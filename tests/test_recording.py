@@ -15,13 +15,14 @@ import rerun.blueprint as rrb
 from numpy.testing import assert_allclose, assert_array_equal
 from scipy.spatial.transform import Rotation
 
+from upes_twin import viewer as recording
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams
 from upes_twin.plant.twin import OBSERVATION
 from upes_twin.sim.scenario import load_scenario
 from upes_twin.sim.simulation import RunResult
-from upes_twin.viewer import recording
+from upes_twin.viewer import rrd, stream
 from upes_twin.viewer.scene3d import ARC_POINTS, CABLE_ROWS_PER_CHUNK, SceneLogger, pressure_colors
 
 DT_S = 0.005  # controller sample time [s]
@@ -476,7 +477,7 @@ def test_save_keeps_old_file_on_failure(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("simulated failure while logging")
 
-    monkeypatch.setattr(recording, "log_chunk", boom)
+    monkeypatch.setattr(stream, "log_chunk", boom)
     with pytest.raises(RuntimeError):
         recording.save_run(_synthetic("noload_shoulder_140", 0.5), path, scene=False)
     assert path.read_bytes() == b"previous recording"
@@ -487,7 +488,7 @@ def test_replay_without_display_prints_guidance(saved, monkeypatch, capsys):
     _, path = saved
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(recording, "_has_display", lambda: False)
+    monkeypatch.setattr(rrd, "_has_display", lambda: False)
 
     def no_viewer(*args, **kwargs):
         raise AssertionError("must not launch a viewer")
@@ -575,7 +576,7 @@ def test_recorder_failure_leaves_old_file(tmp_path, monkeypatch, model):
     def boom(*args, **kwargs):
         raise RuntimeError("simulated failure while logging")
 
-    monkeypatch.setattr(recording, "make_chunks", boom)
+    monkeypatch.setattr(stream, "make_chunks", boom)
     with pytest.raises(RuntimeError), recording.RunRecorder(path, res.driven, model=model) as rec:
         rec.on_chunk(res, 0, 50)
         rec.finish(res)

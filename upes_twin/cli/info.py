@@ -59,7 +59,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from upes_twin.viewer.recording import replay
+    from upes_twin.viewer import replay
 
     path = Path(args.file)
     if not path.is_file():

@@ -36,7 +36,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if live:
         kwargs.update(on_chunk=live.send, chunk_s=LIVE_CHUNK_S)
     if args.save:
-        from upes_twin.viewer.recording import run_recorded
+        from upes_twin.viewer import run_recorded
 
         # Recorded as it runs; the file replaces --save only once complete.
         res = run_recorded(scn, path, Path(args.save), **kwargs)
@@ -70,7 +70,7 @@ class _LiveStream:
     def __init__(self, args: argparse.Namespace, driven: list[str]) -> None:
         import rerun as rr
 
-        from upes_twin.viewer import recording
+        from upes_twin import viewer as recording
 
         self._recording = recording
         rr.script_setup(args, "upes_twin", default_blueprint=recording.blueprint(driven))

@@ -57,7 +57,7 @@ def run_job(job: Job) -> Outcome:
             scn, Path(job.where) if job.where else None, seed=job.seed, controller=job.controller
         )
         if job.rrd:
-            from upes_twin.viewer.recording import save_run
+            from upes_twin.viewer import save_run
 
             save_run(res, Path(job.rrd))
         return Outcome(

@@ -112,7 +112,7 @@ def bench(
         "physics_steps": steps,
         "repeats": repeats,
     }
-    from upes_twin.viewer.recording import run_recorded
+    from upes_twin.viewer import run_recorded
 
     with tempfile.TemporaryDirectory() as tmp:
         rrd = Path(tmp) / "bench.rrd"  # rewritten by each repeat, as a repeated --save would be
