@@ -21,6 +21,7 @@ _HOME = {
     "APP_ID": "layout",
     "WORLD": "layout",
     "blueprint": "layout",
+    "view_names": "layout",
     "TIMELINE": "columns",
     "INFO_DOCS": "info",
     "info_columns": "info",
@@ -28,9 +29,11 @@ _HOME = {
     "plot_path": "plots",
     "GRPC_PORT": "rrd",
     "WEB_VIEWER_PORT": "rrd",
+    "blueprint_views": "rrd",
     "read_series": "rrd",
     "replay": "rrd",
     "verify_rrd": "rrd",
+    "web_viewer_url": "rrd",
     "RECORD_CHUNK_S": "stream",
     "SCENE_RATE_HZ": "stream",
     "RunRecorder": "stream",
@@ -40,6 +43,7 @@ _HOME = {
     "log_static": "stream",
     "run_recorded": "stream",
     "save_run": "stream",
+    "send_layout": "stream",
 }
 
 __all__ = sorted(_HOME)

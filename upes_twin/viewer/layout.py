@@ -16,6 +16,13 @@ from upes_twin.viewer.plots import EVERY_JOINT_PLOTS, plot_path
 APP_ID = "upes_twin"
 #: Root entity of the 3D scene (:mod:`upes_twin.viewer.scene3d`).
 WORLD = "/world"
+#: Where the 3D view's camera looks [m] (world frame, z up): between the shoulder pulleys (z 1.43
+#: m) and the hands (z 0.76 m) of the default wearer, in front of the back plate (x -0.10 m), so
+#: the arms stay in view when they flex forward (``build_spec(TwinParams())``, geoms at qpos0).
+CAMERA_TARGET_M = (0.1, 0.0, 1.1)
+#: Camera position [m]: behind the wearer's left side, above the shoulders, 1.1 m from the
+#: target, so the PMAs on the back plate, the cables over the pulleys and both arms show.
+CAMERA_EYE_M = (-0.55, 0.83, 1.43)
 
 
 def blueprint(driven: list[str]) -> rrb.Blueprint:
@@ -55,12 +62,30 @@ def blueprint(driven: list[str]) -> rrb.Blueprint:
     ]
     plots = rrb.Vertical(*rows, name="Figs. 8-15: (a) force, (b) error, (c) voltage")
     right = rrb.Vertical(
-        rrb.Spatial3DView(origin=WORLD, name="UPES"),
+        rrb.Spatial3DView(
+            origin=WORLD,
+            name="UPES",
+            eye_controls=rrb.EyeControls3D(
+                position=CAMERA_EYE_M, look_target=CAMERA_TARGET_M, eye_up=(0.0, 0.0, 1.0)
+            ),
+        ),
         rrb.Tabs(*info, plant, *controllers),
         row_shares=[3, 2],
     )
     return rrb.Blueprint(
         rrb.Horizontal(plots, right, column_shares=[3, 2]),
-        rrb.TimePanel(timeline=TIMELINE),
-        collapse_panels=False,
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
     )
+
+
+def views(container: rrb.Container | rrb.View) -> list[rrb.View]:
+    """The views of a container (a blueprint's ``root_container``), depth first."""
+    if isinstance(container, rrb.View):
+        return [container]
+    return [view for item in container.contents for view in views(item)]
+
+
+def view_names(driven: list[str]) -> list[str]:
+    """The names of the views :func:`blueprint` lays out for ``driven``, depth first."""
+    return [view.name for view in views(blueprint(driven).root_container)]

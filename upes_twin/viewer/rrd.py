@@ -5,7 +5,10 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import uuid
 from pathlib import Path
+from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 import pyarrow as pa
@@ -128,6 +131,13 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def web_viewer_url() -> str:
+    """The address that opens ``replay(..., web=True)``'s recording: the web viewer told where its
+    gRPC server is (the bare address opens the viewer's welcome page, with no recording)."""
+    proxy = f"rerun+http://localhost:{GRPC_PORT}/proxy"
+    return f"http://localhost:{WEB_VIEWER_PORT}/?url={quote(proxy, safe='')}"
+
+
 def replay(path: str | Path, web: bool = False) -> int:
     """Open a recording in the Rerun viewer (``web``: the web viewer on localhost).
 
@@ -151,7 +161,7 @@ def replay(path: str | Path, web: bool = False) -> int:
             str(path),
         ]
         print(
-            f"serving {path} at http://localhost:{WEB_VIEWER_PORT} (Ctrl-C to stop); from "
+            f"serving {path}: open {web_viewer_url()} (Ctrl-C to stop); from "
             f"another machine: ssh -L {WEB_VIEWER_PORT}:localhost:{WEB_VIEWER_PORT} "
             f"-L {GRPC_PORT}:localhost:{GRPC_PORT} HOST",
             flush=True,
@@ -159,8 +169,7 @@ def replay(path: str | Path, web: bool = False) -> int:
     elif not _has_display():
         print(
             f"no display: copy {path} to a machine with a display and run `rerun {path}`, "
-            f"or run `upes-twin replay {path} --web` and open "
-            f"http://localhost:{WEB_VIEWER_PORT}"
+            f"or run `upes-twin replay {path} --web` and open the address it prints"
         )
         return 0
     else:
@@ -175,3 +184,38 @@ def replay(path: str | Path, web: bool = False) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+def blueprint_views(path: str | Path) -> list[tuple[str, str, str]]:
+    """The views of a recording's blueprint, depth first from its root container: (name, class,
+    origin) each, e.g. ``("UPES", "3D", "/world")``; ConfigError if the file has no blueprint."""
+    try:
+        reader = rr.chunk.RrdReader(path)
+        stores = reader.blueprints()
+        if not stores:
+            raise ConfigError(f"{path}: no blueprint in the recording")
+        rows: dict[str, dict[str, Any]] = {}
+        for chunk in reader.stream(store=stores[-1]):
+            rb = chunk.to_record_batch()
+            row = rows.setdefault(str(chunk.entity_path).strip("/"), {})
+            for name in rb.schema.names:
+                if ":" in name:
+                    row[name.split(":", 1)[1]] = rb.column(name)[rb.num_rows - 1].as_py()
+    except (RuntimeError, OSError, ValueError) as err:
+        raise ConfigError(f"{path}: cannot read: {err}") from None
+
+    def walk(entity: str) -> list[tuple[str, str, str]]:
+        row = rows.get(entity, {})
+        if entity.startswith("view/"):
+            return [
+                tuple(
+                    (row.get(k) or [""])[0]
+                    for k in ("display_name", "class_identifier", "space_origin")
+                )
+            ]
+        return [view for item in row.get("contents") or [] for view in walk(item)]
+
+    root = (rows.get("viewport", {}).get("root_container") or [None])[0]
+    if root is None:
+        raise ConfigError(f"{path}: the blueprint has no root container")
+    return walk(f"container/{uuid.UUID(bytes=bytes(root))}")

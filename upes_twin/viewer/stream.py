@@ -7,13 +7,14 @@ recording's batcher thread builds their chunks). The plots are those of
 :mod:`upes_twin.viewer.plots`, the device is under ``/world`` (:mod:`upes_twin.viewer.scene3d`),
 the info documents those of :mod:`upes_twin.viewer.info`.
 
-A run loop can stream while it runs: :func:`log_static` once, then :func:`log_chunk` for each new
-range of samples (e.g. every 0.1 s of simulated time; ``log_chunk`` reads only rows ``k0:k1`` of
-the result's arrays, so a RunResult around preallocated arrays works), then :func:`log_info` once
-the metrics are known. :class:`RunRecorder` writes an .rrd file started with the run
-(:func:`run_recorded`, ``upes-twin run --save``): Rerun encodes and writes on its own threads, so
-what it sends is written on the second core while Python goes on. :func:`save_run` records a
-finished run the same way.
+A run loop can stream while it runs: :func:`log_static` once (the blueprint first), then
+:func:`log_chunk` for each new range of samples (e.g. every 0.1 s of simulated time;
+``log_chunk`` reads only rows ``k0:k1`` of the result's arrays, so a RunResult around
+preallocated arrays works), then :func:`log_info` once the metrics are known.
+:class:`RunRecorder` writes an .rrd file started with the run (:func:`run_recorded`,
+``upes-twin run --save``): Rerun encodes and writes on its own threads, so what it sends is
+written on the second core while Python goes on. :func:`save_run` records a finished run the
+same way.
 """
 
 from __future__ import annotations
@@ -51,6 +52,19 @@ from upes_twin.viewer.scene3d import SceneLogger
 SCENE_RATE_HZ = 25.0
 #: Simulated seconds between the run's callbacks while recording (:func:`run_recorded`).
 RECORD_CHUNK_S = 0.5
+
+
+def send_layout(rec: rr.RecordingStream, driven: list[str]) -> None:
+    """Send :func:`~upes_twin.viewer.layout.blueprint` as the active and the default layout.
+
+    Active, not only default: the viewer makes a default blueprint active only if no blueprint is
+    active for the application id yet, and it activates an empty one, filled by its heuristics,
+    as soon as it shows a recording whose blueprint has not arrived. A default-only blueprint is
+    lost whenever the recording is shown before the blueprint is in (the web viewer loading a
+    file or a live stream), and for good once the viewer has kept an earlier heuristic layout for
+    ``upes_twin``. Sent before the data, so the views exist from the first frame.
+    """
+    rec.send_blueprint(blueprint(driven), make_active=True, make_default=True)
 
 
 def log_info(
@@ -112,14 +126,18 @@ def log_static(
     model: Any = None,
     scene: bool = True,
     info: Sequence[str] = tuple(INFO_DOCS),
+    send_blueprint: bool = True,
 ) -> SceneLogger | None:
     """What does not change over the run, all static: the info documents ``info`` (e.g. not yet
-    the metrics, before they exist), series names and colours, the 3D geometry. Returns the scene
-    logger to hand to :func:`log_chunk` (None without 3D).
+    the metrics, before they exist), series names and colours, the 3D geometry; first, with
+    ``send_blueprint``, the twin's layout (:func:`send_layout`). Returns the scene logger to hand
+    to :func:`log_chunk` (None without 3D).
 
     ``model``: (MjModel, ModelIndex), an MjModel, or None to build the run's model. If the model
     cannot be built the plots are still logged and a warning says why the 3D view is missing.
     """
+    if send_blueprint:
+        send_layout(rec, result.driven)
     cols = info_columns(result, info) + _style_columns(result)
     logger = None
     if scene:
@@ -182,11 +200,9 @@ def log_run(
     """Send a whole run; with ``chunk_s`` in chunks of that many simulated seconds (live mode).
 
     ``model`` as for :func:`log_static`; ``scene=False`` leaves out the 3D view;
-    ``send_blueprint`` also sends :func:`blueprint` (the CLI passes it to ``rr.script_setup``).
+    ``send_blueprint`` also sends the layout (:func:`send_layout`).
     """
-    if send_blueprint:
-        rec.send_blueprint(blueprint(result.driven), make_active=True, make_default=True)
-    logger = log_static(result, rec, model=model, scene=scene)
+    logger = log_static(result, rec, model=model, scene=scene, send_blueprint=send_blueprint)
     n = len(result.t)
     if chunk_s is None or n < 2:
         step = n
@@ -206,11 +222,12 @@ class RunRecorder:
     """Records a run into an .rrd file, started with the run and finished when it ends.
 
     ``run(..., on_chunk=recorder.on_chunk)``, then ``recorder.finish(result)``; or
-    :func:`run_recorded`. The constructor opens the file; the first :meth:`on_chunk` (``run``
-    calls it before the first step) sends the static parts with the scenario and parameter
-    documents, which Rerun encodes and writes on its own threads while the run goes on.
-    :meth:`finish` sends the samples (the series first: most of the bytes, encoded while the 3D
-    frames are built), then the blueprint and the metrics document.
+    :func:`run_recorded`. The constructor opens the file and sends the layout of the ``driven``
+    joints (:func:`send_layout`); the first :meth:`on_chunk` (``run`` calls it before the first
+    step) sends the static parts with the scenario and parameter documents, which Rerun encodes
+    and writes on its own threads while the run goes on. :meth:`finish` sends the samples (the
+    series first: most of the bytes, encoded while the 3D frames are built), then the metrics
+    document.
 
     The samples are not sent while the run goes on: measured on 2 cores, sending them in 2.5, 5,
     10 or 15 s pieces is no faster. The Python that builds a piece costs the same during the run
@@ -228,12 +245,13 @@ class RunRecorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        self._model, self._with_scene, self._driven = model, scene, list(driven)
+        self._model, self._with_scene = model, scene
         self._started = False
         self._scene: SceneLogger | None = None
         self._rec = rr.RecordingStream(APP_ID)
         try:
             self._rec.save(self._tmp)
+            send_layout(self._rec, list(driven))
         except BaseException:
             self.abort()
             raise
@@ -256,6 +274,7 @@ class RunRecorder:
                 model=self._model,
                 scene=self._with_scene,
                 info=_BEFORE_METRICS,
+                send_blueprint=False,
             )
             # Rerun's batcher holds logged rows until its next tick (measured: 0.25-0.5 s), after
             # a 20 s run has ended: start their encoding now, on Rerun's threads, without waiting.
@@ -267,9 +286,6 @@ class RunRecorder:
         n = len(result.t)
         self.on_chunk(result, 0, n)
         log_chunk(result, self._rec, 0, n, scene=self._scene)
-        # Built while Rerun encodes the samples; the viewer takes it as the default wherever it
-        # is in the file.
-        self._rec.send_blueprint(blueprint(self._driven), make_active=False, make_default=True)
         log_info(result, self._rec, ["metrics"])
         self._rec.flush()
         self._rec.disconnect()
