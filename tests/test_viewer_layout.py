@@ -1,15 +1,17 @@
 """The twin's layout in Rerun: every way of recording a run makes its blueprint the active one
-before any data, and the 3D camera frames the device."""
+before any data, the 3D camera frames the device, and (with chromium) what a person sees."""
 
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
+import pytest
 import rerun as rr
 from test_recording import _synthetic
 
@@ -17,6 +19,8 @@ from upes_twin import viewer
 from upes_twin.params import TwinParams
 from upes_twin.plant.model import build_spec
 from upes_twin.viewer import layout, rrd, stream
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _messages(path: Path) -> list[str]:
@@ -115,3 +119,24 @@ def test_camera_frames_the_device():
     assert 0.8 * size < np.linalg.norm(eye - target) < 2.0 * size
     pma_x = min(d.geom_xpos[g, 0] for g in solid if "pma" in m.geom(g).name)
     assert eye[0] < pma_x, "camera in front of the PMAs: the torso hides them"
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs chromium on PATH")
+def test_browser_shows_the_layout(tmp_path):
+    """scripts/check_layout.py: the views read back match the layout, and the web viewer served
+    by `upes-twin replay --web` draws a screenshot that is not blank."""
+    path = tmp_path / "noload_shoulder_260.rrd"
+    cmd = [sys.executable, "-m", "upes_twin.cli.main", "run", "noload_shoulder_260"]
+    subprocess.run([*cmd, "--duration", "2", "--save", str(path)], check=True, capture_output=True)
+    shot = tmp_path / "layout.png"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "check_layout.py"), str(path)]
+        + ["--screenshot", str(shot)],
+        capture_output=True,
+        text=True,
+    )
+    if proc.returncode == 3:
+        pytest.skip(proc.stderr.strip())
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "UPES" in proc.stdout and shot.stat().st_size > 0
