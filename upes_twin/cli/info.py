@@ -62,7 +62,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     import rerun as rr
 
-    from upes_twin.viewer.recording import replay
+    from upes_twin.viewer import replay
 
     path = Path(args.file)
     if path.is_dir():
