@@ -115,10 +115,33 @@ def _progress_printer(duration: float):
     return show
 
 
+def add_rerun_args(parser: argparse.ArgumentParser) -> None:
+    """Rerun's script flags, as ``rr.script_add_args`` (rerun-sdk 0.41) adds them, without
+    importing rerun (0.4 s) in every command; a test checks that the two sets match."""
+    parser.add_argument("--headless", action="store_true", help="Don't show GUI")
+    parser.add_argument(
+        "--connect", dest="connect", action="store_true", help="Connect to an external viewer"
+    )
+    parser.add_argument(
+        "--serve",
+        dest="serve",
+        action="store_true",
+        help="Host a GRPC & web server and open a web viewer connecting to it.",
+    )
+    parser.add_argument("--url", type=str, default=None, help="Connect to this Rerun URL")
+    parser.add_argument(
+        "--save", type=str, default=None, help="Save data to a .rrd file at this path"
+    )
+    parser.add_argument(
+        "--stdout",
+        dest="stdout",
+        action="store_true",
+        help="Log data to standard output, to be piped into a Rerun Viewer",
+    )
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register run, with Rerun's own flags (--save, --connect, --serve, --stdout, --headless)."""
-    import rerun as rr
-
     p = sub.add_parser("run", help="run one scenario and print its metrics")
     p.add_argument("scenario", help="bundled scenario name or path to a .toml file")
     p.add_argument("--controller", help="use this controller on every driven joint")
@@ -127,5 +150,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="override the duration [s]")
     p.add_argument("--json", help="write the metrics to this JSON file")
     p.add_argument("--progress", action="store_true", help="print simulated time as it runs")
-    rr.script_add_args(p)
+    add_rerun_args(p)
     p.set_defaults(func=cmd_run)

@@ -6,27 +6,24 @@ import argparse
 import os
 import sys
 
-import rerun as rr
-
+from upes_twin.cli.run import add_rerun_args, cmd_run
 from upes_twin.errors import ConfigError
 
 
 def parser(description: str) -> argparse.ArgumentParser:
-    """An argparse parser with the run options and Rerun's own flags (rr.script_add_args)."""
+    """An argparse parser with the run options and Rerun's own script flags."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--controller", help="use this controller on every driven joint")
     p.add_argument("--seed", type=int, help="override the scenario's seed")
     p.add_argument("--params", help="parameter file (TOML)")
     p.add_argument("--duration", type=float, help="override the duration [s]")
     p.add_argument("--json", help="write the metrics to this JSON file")
-    rr.script_add_args(p)
+    add_rerun_args(p)
     return p
 
 
 def run_script(scenario: str, args: argparse.Namespace) -> int:
     """Run a bundled scenario as `upes-twin run` does, with the script's parsed arguments."""
-    from upes_twin.cli.run import cmd_run
-
     os.environ.setdefault("MUJOCO_GL", "egl")
     args.scenario = scenario
     args.progress = True
