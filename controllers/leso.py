@@ -42,7 +42,6 @@ import math
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from scipy.linalg import expm
 
 #: Nominal input gain b0 [N/(V s^2)], Table 3 (force as the controlled output).
 B0_N_PER_V_S2 = 1000.0
@@ -148,6 +147,8 @@ class Leso:
     __slots__ = ("b0", "beta", "dt", "_phi", "_gam", "x1", "x2", "x3")
 
     def __init__(self, b0: float, beta1: float, beta2: float, beta3: float, dt: float) -> None:
+        from scipy.linalg import expm  # here, not at import: `upes-twin list` needs no scipy
+
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"sample time dt must be positive and finite, got {dt!r}")
         self.b0 = float(b0)

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -208,6 +207,8 @@ class SyntheticForearm:
     """Stateful 8-channel sEMG generator for one wearer; all draws from the generator given."""
 
     def __init__(self, params: ForearmParams, rng: np.random.Generator) -> None:
+        import scipy.signal  # here, not at import: loading scipy.signal costs 0.7 s
+
         self.params = params
         self.rng = rng
         p = params
@@ -245,6 +246,8 @@ class SyntheticForearm:
     def generate(self, gestures: NDArray[np.int_]) -> NDArray[np.int8]:
         """sEMG [counts] (n, 8) for n samples whose gesture indices (into GESTURES) are given;
         a change of gesture starts a new repetition (new effort and rotation)."""
+        import scipy.signal
+
         p, n = self.params, len(gestures)
         act = np.empty((n, N_CHANNELS))
         a, alpha = self._act, self._alpha

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -118,6 +117,8 @@ class Regulator:
     def __init__(
         self, params: RegulatorParams, dt_physics_s: float, n_substeps: int, n_joints: int
     ) -> None:
+        import scipy.linalg  # here, not at import: `upes-twin list` needs no scipy
+
         if not (math.isfinite(dt_physics_s) and dt_physics_s > 0):
             raise ConfigError(
                 f"regulator: dt_physics_s must be finite and > 0 (got {dt_physics_s})"

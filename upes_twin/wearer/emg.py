@@ -26,7 +26,6 @@ import functools
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from scipy import signal
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 #: Samples discarded at the start of a filtered carrier so the band-pass starts in steady state.
@@ -97,6 +96,8 @@ def _band_pass(params: EmgParams) -> tuple[np.ndarray, float]:
 
 @functools.lru_cache(maxsize=16)
 def _design(order: int, low_hz: float, high_hz: float, fs_hz: float) -> tuple[np.ndarray, float]:
+    from scipy import signal  # here, not at import: loading scipy.signal costs 0.7 s
+
     sos = signal.butter(order, [low_hz, high_hz], btype="bandpass", fs=fs_hz, output="sos")
     impulse = np.zeros(1 << 15)
     impulse[0] = 1.0
@@ -111,6 +112,8 @@ def carrier(n: int, params: EmgParams, rng: np.random.Generator) -> np.ndarray:
     power gain (so the variance is 1 in expectation, not forced on the realisation), after a
     warm-up that removes the filter's start transient.
     """
+    from scipy import signal
+
     sos, power_gain = _band_pass(params)
     white = rng.standard_normal(int(n) + _WARMUP_SAMPLES)
     return signal.sosfilt(sos, white)[_WARMUP_SAMPLES:] / np.sqrt(power_gain)
