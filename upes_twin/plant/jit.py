@@ -6,12 +6,64 @@ drift, sensors) write their per-joint arithmetic once as compiled functions, whi
 methods and the twin's fused per-sample kernel (:mod:`upes_twin.plant.drivetrain`) both call. The 3D
 scene's cable arcs (:mod:`upes_twin.viewer.scene3d`) use the same decorator.
 ``cache=True`` keeps the machine code on disk (``__pycache__``), so only the first run compiles.
+
+numba is imported, and the kernels handed to it, at the first call of any kernel (when a
+simulation is built), not when the modules are imported: the commands that only read files
+(``upes-twin list``, ``params``, ``--help``) do not pay numba's import and cache (0.3 s).
 """
 
 from __future__ import annotations
 
-from numba import njit
+import functools
+import sys
+from collections.abc import Callable
+from typing import Any
 
-#: Decorator for the compiled per-joint functions: cached, NumPy's error model (a division by zero
-#: gives inf or NaN, as in NumPy, instead of raising inside compiled code).
-kernel = njit(cache=True, error_model="numpy")
+#: numba.njit with the shared options, once numba is imported: cached, NumPy's error model (a
+#: division by zero gives inf or NaN, as in NumPy, instead of raising inside compiled code).
+_njit: Callable[[Callable[..., Any]], Any] | None = None
+_deferred: list[_Deferred] = []
+
+
+class _Deferred:
+    """A kernel before numba is imported: its first call compiles every kernel, then runs."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        functools.update_wrapper(self, fn)
+        self.py_func = fn
+        self.dispatcher: Any = None
+
+    def __call__(self, *args: Any) -> Any:
+        if self.dispatcher is None:
+            _compile_all()
+        return self.dispatcher(*args)
+
+
+def kernel(fn: Callable[..., Any]) -> Any:
+    """Decorator of a compiled per-sample function (numba ``njit``, deferred until first use)."""
+    if _njit is not None:
+        return _njit(fn)
+    placeholder = _Deferred(fn)
+    _deferred.append(placeholder)
+    return placeholder
+
+
+def _compile_all() -> None:
+    """Give every deferred kernel its numba dispatcher, and put the dispatcher in its place in
+    the project's modules: numba finds a kernel's callees among its module's globals, and the
+    per-sample callers then call the dispatcher with no Python wrapper between."""
+    global _njit
+    from numba import njit
+
+    _njit = njit(cache=True, error_model="numpy")
+    for placeholder in _deferred:
+        placeholder.dispatcher = _njit(placeholder.py_func)
+    namespaces = {id(p.py_func.__globals__): p.py_func.__globals__ for p in _deferred}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("upes_twin"):
+            namespaces[id(vars(module))] = vars(module)
+    for names in namespaces.values():
+        for key, value in list(names.items()):
+            if isinstance(value, _Deferred):
+                names[key] = value.dispatcher
+    _deferred.clear()
