@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -13,10 +14,14 @@ from upes_twin.sim import bench
 BURN = "import time\nt = time.perf_counter()\nwhile time.perf_counter() - t < 5: pass"
 
 
-@pytest.mark.skipif(bench._cpu_seconds() is None, reason="needs /proc/stat (Linux)")
-def test_machine_load_counts_another_process_not_this_one():
-    """A process burning a core while the measure sleeps counts as about one core of other work;
-    this process's own work (its busy loop) does not."""
+LINUX = pytest.mark.skipif(bench._cpu_seconds() is None, reason="needs /proc/stat (Linux)")
+
+
+@LINUX
+def test_machine_load_counts_another_process():
+    """A process burning a core while the measure sleeps counts as other work. Only a lower bound:
+    other processes on the machine can only add to it (and on a full machine the burner gets less
+    than a core, but the others then make up the difference)."""
     burner = subprocess.Popen([sys.executable, "-c", BURN])
     try:
         time.sleep(0.3)  # the burner has started
@@ -26,13 +31,32 @@ def test_machine_load_counts_another_process_not_this_one():
         burner.wait()
     assert load["other_cores"] > 0.5
 
-    def own_work() -> None:
-        t = time.perf_counter()
-        while time.perf_counter() - t < 1.0:
-            pass
 
-    _, load = bench._machine_load(own_work)
-    assert load["other_cores"] < 0.5  # a busy core of its own, not counted
+@LINUX
+def test_this_process_cpu_is_its_own():
+    """Half a second of this process's own CPU shows in its own account, and in the machine's."""
+    before = bench._cpu_seconds()
+    start = time.process_time()
+    while time.process_time() - start < 0.5:
+        pass
+    after = bench._cpu_seconds()
+    busy, _, mine = (b - a for a, b in zip(before, after, strict=True))
+    tick = 1.0 / os.sysconf("SC_CLK_TCK")
+    assert mine >= 0.5 - 2 * tick
+    assert busy >= mine - 2 * tick
+
+
+def test_machine_load_subtracts_this_process(monkeypatch):
+    """Other cores = (the machine's busy CPU - this process's own) per wall second: a measure that
+    used 1 s of its own CPU on a machine busy for 1.5 s left 0.5 s to the others."""
+    readings = iter([(100.0, 4.0, 10.0), (101.5, 4.25, 11.0)])
+    monkeypatch.setattr(bench, "_cpu_seconds", lambda: next(readings))
+    _, load = bench._machine_load(lambda: time.sleep(0.05))
+    assert load["other_cores"] / load["stolen_cores"] == pytest.approx(0.5 / 0.25)
+    # Own work only; the two accounts tick apart, so the busy CPU can read below its own.
+    readings = iter([(100.0, 4.0, 10.0), (100.5, 4.0, 11.0)])
+    _, load = bench._machine_load(lambda: None)
+    assert load["other_cores"] == 0.0
 
 
 def _result(load: dict | None) -> dict:
@@ -63,3 +87,20 @@ def test_table_warns_of_a_busy_machine_only():
     busy = bench.bench_table(_result({"other_cores": 0.05, "stolen_cores": 0.2}))
     assert busy.count("a busy machine: the ratios above may be inflated") == 2
     assert "other processes" not in bench.bench_table(_result(None))
+
+
+def test_startup_section_times_each_command_against_the_yardstick():
+    """Structure only: every command ran (a failing one raises) and has positive figures; the
+    speed itself is `upes-twin bench`'s to measure, never a test's."""
+    s = bench.startup(runs=1)
+    assert set(s["processes"]) == {"yardstick", *bench.STARTUP_COMMANDS}
+    for name, m in s["processes"].items():
+        assert 0 < m["wall_best_s"] <= m["wall_median_s"]
+        assert 0 < m["cpu_best_s"] <= m["cpu_median_s"]
+        if name != "yardstick":
+            assert m["wall_ratio"] > 0 and m["cpu_ratio"] > 0
+    assert s["processes"]["list"]["target_ratio"] == 4.0
+    assert s["processes"]["run_1s"]["target_ratio"] == 6.0
+    text = bench.startup_table(s)
+    assert "upes-twin list" in text and "<= 6x" in text
+    assert "upes-twin list" in bench.bench_table({**_result(None), "startup": s})

@@ -52,7 +52,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from upes_twin.sim.bench import bench, bench_table
 
     check_writable(args.json)
-    result = bench(duration_s=args.duration, max_processes=args.jobs)
+    if args.startup_runs < 0:
+        raise ConfigError(f"--startup-runs: must be >= 0 (got {args.startup_runs})")
+    result = bench(
+        duration_s=args.duration, max_processes=args.jobs, startup_runs=args.startup_runs
+    )
     print(bench_table(result))
     json_out(args.json, result)
     return 0
@@ -85,6 +89,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", help="write the measurements to this JSON file")
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run")
     p.add_argument("--jobs", type=int, help="largest number of processes for the batch speed-up")
+    p.add_argument(
+        "--startup-runs", type=int, default=5, help="rounds of the start-up section (0: none)"
+    )
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("replay", help="open a recording in the Rerun viewer")

@@ -10,7 +10,10 @@ Compared on the same compiled model and the same simulated time (the bilateral s
 - ``twin_rrd``: the same run recorded into an .rrd file as ``upes-twin run --save`` does it
   (:func:`upes_twin.viewer.recording.run_recorded`);
 - batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
-  processes, pool start-up included.
+  processes, pool start-up included;
+- start-up, the time a user waits for a command: whole processes of ``upes-twin --help``,
+  ``list`` and a 1 s ``run``, against ``python -c "import mujoco, numpy"`` (the least any command
+  of the twin loads), in interleaved rounds; wall and CPU time, best and median.
 
 Each figure is the best of several rounds (the least disturbed by the machine), each round
 running every measure of its group in turn: the four single-process ones, the worker pools.
@@ -23,6 +26,11 @@ ratios, and the table says so.
 from __future__ import annotations
 
 import os
+import resource
+import shlex
+import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -42,6 +50,15 @@ BENCH_SCENARIO = "bilateral_260"
 #: Cores of other work (other processes' CPU plus stolen time) above which the table warns that
 #: the ratios may be inflated: a tenth of the second core the recording and the pool rely on.
 BUSY_MACHINE_CORES = 0.1
+#: The start-up yardstick: what every command of the twin imports at the least.
+STARTUP_BASELINE = ("-c", "import mujoco, numpy")
+#: Commands of the start-up section: arguments of `upes-twin` and the largest median ratio to the
+#: yardstick that a user should feel (None: no target).
+STARTUP_COMMANDS: dict[str, tuple[tuple[str, ...], float | None]] = {
+    "help": (("--help",), None),
+    "list": (("list",), 4.0),
+    "run_1s": (("run", "noload_shoulder_260", "--duration", "1", "--headless"), 6.0),
+}
 
 
 def _cpu_seconds() -> tuple[float, float, float] | None:
@@ -71,6 +88,57 @@ def _machine_load(measure: Callable[[], Any]) -> tuple[Any, dict[str, float] | N
     return out, {"other_cores": max(0.0, busy - mine) / wall, "stolen_cores": stolen / wall}
 
 
+def _process_seconds(argv: list[str]) -> tuple[float, float]:
+    """Wall and CPU (user + system, the kernel's account of the finished child) seconds of one
+    whole process, from its start to its exit; RuntimeError with its stderr if it fails."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    proc = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(argv)}: exit {proc.returncode}: {proc.stderr.strip()}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def startup(runs: int = 5) -> dict[str, Any]:
+    """Start-up of the yardstick and of the commands of :data:`STARTUP_COMMANDS`: ``runs``
+    interleaved rounds after one not counted (disk caches, numba's cache). Per process: best and
+    median wall and CPU seconds, and the median over the rounds of each round's ratio to the
+    yardstick's (pairing keeps the ratio fair when the machine's speed drifts)."""
+    argvs = {"yardstick": [sys.executable, *STARTUP_BASELINE]}
+    for name, (args, _) in STARTUP_COMMANDS.items():
+        argvs[name] = [sys.executable, "-m", "upes_twin.cli.main", *args]
+    times: dict[str, list[tuple[float, float]]] = {name: [] for name in argvs}
+    for round_ in range(runs + 1):
+        for name, argv in argvs.items():
+            measured = _process_seconds(argv)
+            if round_:
+                times[name].append(measured)
+    processes: dict[str, dict[str, Any]] = {}
+    for name, pairs in times.items():
+        wall, cpu = ([p[i] for p in pairs] for i in (0, 1))
+        m = processes[name] = {
+            "wall_best_s": min(wall),
+            "wall_median_s": statistics.median(wall),
+            "cpu_best_s": min(cpu),
+            "cpu_median_s": statistics.median(cpu),
+        }
+        if name in STARTUP_COMMANDS:
+            base = times["yardstick"]
+            for i, kind in enumerate(("wall", "cpu")):
+                m[f"{kind}_ratio"] = statistics.median(
+                    p[i] / b[i] for p, b in zip(pairs, base, strict=True)
+                )
+            m["target_ratio"] = STARTUP_COMMANDS[name][1]
+    return {
+        "runs": runs,
+        "yardstick": shlex.join(["python", *STARTUP_BASELINE]),
+        "processes": processes,
+    }
+
+
 def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
     """The best wall time [s] of each of ``fns`` over ``repeats`` rounds, each round running every
     function once in turn (so a slow spell of the machine hits all of them, not one)."""
@@ -88,9 +156,11 @@ def bench(
     max_processes: int | None = None,
     repeats: int = 5,
     batch_repeats: int = 5,
+    startup_runs: int = 5,
 ) -> dict[str, Any]:
-    """Measure the costs above; seconds of wall time per run and their ratios. ``repeats`` and
-    ``batch_repeats``: interleaved rounds of the single-process and of the batch measures."""
+    """Measure the costs above; seconds of wall time per run and their ratios. ``repeats``,
+    ``batch_repeats`` and ``startup_runs``: interleaved rounds of the single-process, the batch
+    and the start-up measures (no start-up section for 0)."""
     scn, path = load_scenario(BENCH_SCENARIO)
     scn = scn.model_copy(update={"duration_s": duration_s})
     twin = Twin(seed=scn.seed)
@@ -140,11 +210,12 @@ def bench(
     results["batch_s"] = batch
     results["batch_speedup"] = {p: batch[1] / s for p, s in batch.items()}
     results["machine_load"] = {"single_process": single_load, "batch": batch_load}
+    results["startup"] = startup(startup_runs) if startup_runs > 0 else None
     return results
 
 
 def bench_table(r: dict[str, Any]) -> str:
-    """The measurements as text, with the targets of issue #4 beside them."""
+    """The measurements as text, with their targets beside them."""
     sim = r["simulated_s"]
     rows = [
         ["MuJoCo bare, mj_step per step", r["bare_loop_s"], 1e3 * r["bare_loop_s"] / sim, "", ""],
@@ -195,4 +266,35 @@ def bench_table(r: dict[str, Any]) -> str:
         )
         if load["other_cores"] + load["stolen_cores"] > BUSY_MACHINE_CORES:
             lines.append("  a busy machine: the ratios above may be inflated; run it again")
+    if r.get("startup"):
+        lines.append(startup_table(r["startup"]))
     return "\n".join(lines)
+
+
+def startup_table(s: dict[str, Any]) -> str:
+    """The start-up section as text."""
+    rows = []
+    for name, m in s["processes"].items():
+        if name in STARTUP_COMMANDS:
+            what = "upes-twin " + " ".join(STARTUP_COMMANDS[name][0])
+            ratio = f"{m['wall_ratio']:.2f}x, {m['cpu_ratio']:.2f}x"
+            target = STARTUP_COMMANDS[name][1]
+        else:
+            what, ratio, target = s["yardstick"], "", None
+        rows.append(
+            [
+                what,
+                m["wall_best_s"],
+                m["wall_median_s"],
+                m["cpu_median_s"],
+                ratio,
+                f"<= {target:g}x" if target else "",
+            ]
+        )
+    cols = ["command", "wall best [s]", "wall median [s]", "cpu median [s]", "ratio wall, cpu"]
+    return "\n".join(
+        [
+            f"start-up: whole processes, {s['runs']} interleaved rounds",
+            table([*cols, "target"], rows),
+        ]
+    )
