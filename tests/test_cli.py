@@ -163,8 +163,10 @@ def test_recording_does_not_change_the_simulation(tmp_path):
 @pytest.mark.parametrize(
     ("script", "flags", "joint"),
     [
-        ("noload_test.py", ["--joint", "elbow", "--target", "140"], "left_elbow"),
-        ("discontinuity_test.py", ["--with", "pid"], "left_shoulder"),
+        ("noload.py", ["--joint", "elbow", "--target", "140"], "left_elbow"),
+        ("load.py", ["--joint", "elbow", "--target", "260"], "left_elbow"),
+        ("discontinuity.py", ["--with", "pid"], "left_shoulder"),
+        ("bilateral.py", [], "right_elbow"),
     ],
 )
 def test_scenario_scripts_take_rerun_flags(tmp_path, script, flags, joint):

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Discontinuity tests of Sec. 5.2 and Figs. 14-15: 260 N ramp, then 100 N from t = 10 s.
 
-python scenarios/discontinuity_test.py --joint elbow --with pid --save elbow_pid.rrd
+python scenarios/discontinuity.py --joint elbow --with pid --save elbow_pid.rrd
 """
 
 from upes_twin.cli.script import parser, run_script

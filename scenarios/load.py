@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """4 kg load tests of Table 6 and Figs. 10-13: the tube at the wrist, 140 or 260 N, IPSMC-LESO.
 
-python scenarios/load_test.py --joint shoulder --target 260 --save shoulder_4kg.rrd
+python scenarios/load.py --joint shoulder --target 260 --save shoulder_4kg.rrd
 """
 
 from upes_twin.cli.script import parser, run_script

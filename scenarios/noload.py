@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """No-load assist tests of Table 4 and Figs. 8-9: a quintic ramp to 140 or 260 N, IPSMC-LESO.
 
-python scenarios/noload_test.py --joint elbow --target 140 --save elbow_140.rrd
+python scenarios/noload.py --joint elbow --target 140 --save elbow_140.rrd
 """
 
 from upes_twin.cli.script import parser, run_script
