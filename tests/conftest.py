@@ -1,5 +1,28 @@
-"""Test session set-up: offscreen rendering without a display."""
+"""Test session set-up: offscreen rendering without a display, and the shared fixtures."""
 
 import os
+import sys
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+#: A package outside the project that registers controller ``bangbang`` by entry point (its
+#: dist-info sits beside it, as an installed distribution's would).
+THIRD_PARTY_PLUGIN_DIR = Path(__file__).parent / "third_party_plugin"
+
+
+@pytest.fixture
+def third_party_plugin(monkeypatch):
+    """The test-only plugin package on sys.path; yields its registry name ('bangbang'). The
+    controller registry's cache is cleared before and after, so the plugin is gone afterwards."""
+    import upes_twin.control.controller as registry
+
+    monkeypatch.syspath_prepend(str(THIRD_PARTY_PLUGIN_DIR))
+    registry._entry_points.cache_clear()
+    try:
+        yield "bangbang"
+    finally:
+        registry._entry_points.cache_clear()
+        sys.modules.pop("upes_ext_bangbang", None)

@@ -1,25 +1,20 @@
 """The controller contract, checked for every registered controller, and the plugin mechanism.
 
 Parametrized over ``upes_twin.control.controller.available()``, so a new plugin is checked
-without new test code. The fixture ``third_party_plugin`` puts the test-only package in
-``tests/third_party_plugin/`` on sys.path (registering controller ``bangbang``) and clears the
-registry cache before and after; other test modules can use it with
-``from test_controllers import third_party_plugin  # noqa: F401``.
+without new test code. The third-party plugin comes from the ``third_party_plugin`` fixture
+(tests/conftest.py).
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import timeit
-from pathlib import Path
 
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 from plant import Plant, constant, quintic, simulate
 
-import upes_twin.control.controller as registry
 from upes_twin.control.controller import (
     VOLTAGE_MAX_V,
     VOLTAGE_MIN_V,
@@ -33,22 +28,9 @@ from upes_twin.control.controller import (
 from upes_twin.errors import ConfigError
 
 DT_S = 0.005
-PLUGIN_DIR = Path(__file__).parent / "third_party_plugin"
 PLUGIN_NAME = "bangbang"
 BUILTIN = ("adrc", "ipsmc_leso", "pid", "psmc")
 NAMES = available()
-
-
-@pytest.fixture
-def third_party_plugin(monkeypatch):
-    """The test-only plugin package on sys.path; yields its registry name ('bangbang')."""
-    monkeypatch.syspath_prepend(str(PLUGIN_DIR))
-    registry._entry_points.cache_clear()
-    try:
-        yield PLUGIN_NAME
-    finally:
-        registry._entry_points.cache_clear()
-        sys.modules.pop("upes_ext_bangbang", None)
 
 
 def kinds(name: str) -> list[str]:

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from test_controllers import third_party_plugin  # noqa: F401  (fixture)
 
 from upes_twin.joints import JOINTS
 from upes_twin.params import with_overrides
@@ -16,7 +15,7 @@ SHORT = {
 }
 
 
-def test_a_third_party_plugin_runs_a_scenario(third_party_plugin):  # noqa: F811
+def test_a_third_party_plugin_runs_a_scenario(third_party_plugin):
     scn = parse_scenario({**SHORT, "controller": third_party_plugin})
     res = run(scn)
     assert res.controllers == {"left_elbow": third_party_plugin}
