@@ -78,10 +78,11 @@ class GestureScript(BaseModel):
     @model_validator(mode="before")
     @classmethod
     def _pairs(cls, data: Any) -> Any:
-        """Accept events as (t, gesture) pairs as well as tables."""
-        if isinstance(data, Mapping) and "events" in data:
+        """Accept events as (t, gesture) pairs as well as tables (anything else is left to the
+        field's validation, which names it)."""
+        if isinstance(data, Mapping) and isinstance(data.get("events"), (list, tuple)):
             events = [
-                {"t": e[0], "gesture": e[1]} if isinstance(e, (list, tuple)) else e
+                {"t": e[0], "gesture": e[1]} if isinstance(e, (list, tuple)) and len(e) == 2 else e
                 for e in data["events"]
             ]
             data = {**data, "events": events}
