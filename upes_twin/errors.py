@@ -4,9 +4,18 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
+#: The characters str.splitlines breaks at, each to its escape ("\n" -> "\\n").
+_ONE_LINE = str.maketrans(
+    {c: c.encode("unicode_escape").decode() for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"}
+)
+
 
 class ConfigError(ValueError):
-    """Bad user input: a parameter or scenario file, a name, a value. One line, no traceback."""
+    """Bad user input: a parameter or scenario file, a name, a value. One line, no traceback:
+    a line break in the message (a key read from a file may hold one) is shown escaped."""
+
+    def __str__(self) -> str:
+        return super().__str__().translate(_ONE_LINE)
 
 
 def format_validation_error(err: ValidationError, source: str = "") -> str:
