@@ -1,5 +1,8 @@
 """The MJCF model: scenes, cables and moment arms, springs, gravity, PMA sign, rescaling."""
 
+import os
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -297,3 +300,25 @@ def test_unknown_scene_names_the_allowed_ones():
 def test_bad_load_is_rejected(kwargs):
     with pytest.raises(ValidationError):
         Load(**kwargs)
+
+
+REPO_MODELS = Path(__file__).resolve().parents[1] / "models" / "upes"
+TOP_LEVEL_XML = sorted(p.name for p in REPO_MODELS.glob("scene*.xml")) + ["upes.xml"]
+
+
+@pytest.mark.parametrize("name", TOP_LEVEL_XML)
+@pytest.mark.parametrize("cwd", ["repo", "model_folder", "elsewhere"])
+@pytest.mark.parametrize("absolute", [False, True])
+def test_scene_files_open_from_any_directory(name, cwd, absolute, tmp_path, monkeypatch, capfd):
+    """`MjModel.from_xml_path` of a top-level file from the repository root, from its own folder
+    and from an unrelated one, by relative and absolute path: the included files and the arm
+    asset resolve, and MuJoCo warns of nothing (in compiling or in a second of stepping)."""
+    here = {"repo": REPO_MODELS.parents[1], "model_folder": REPO_MODELS, "elsewhere": tmp_path}
+    monkeypatch.chdir(here[cwd])
+    path = REPO_MODELS / name
+    m = mujoco.MjModel.from_xml_path(str(path if absolute else os.path.relpath(path)))
+    d = mujoco.MjData(m)
+    mujoco.mj_step(m, d, nstep=round(1.0 / m.opt.timestep))
+    assert _warnings(d) == {}
+    assert m.nq == 4 and m.ntendon == 4
+    assert "WARNING" not in capfd.readouterr().err.upper()
