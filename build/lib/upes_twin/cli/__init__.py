@@ -1,1 +1,0 @@
-"""The upes-twin command line and the scenario scripts' front end."""

@@ -1,1 +1,0 @@
-"""What decides the assist: the controller interface and registry, intent sources, assist modes."""

@@ -1,1 +1,0 @@
-"""The paper's experiments beyond one run: its tables reproduced, muscle effort, the worn tank."""

@@ -1,1 +1,0 @@
-"""The plant: the MuJoCo model, the pneumatic drive train, the sensors, the air supply."""

@@ -1,1 +1,0 @@
-"""Running things: scenarios, force trajectories, the closed loop, metrics, batches, bench."""

@@ -1,1 +1,0 @@
-"""The MJCF models of the UPES, shipped inside the installed package as upes_twin_models."""

@@ -1,1 +1,0 @@
-"""The bundled scenarios, shipped inside the installed package as upes_twin_scenarios."""
