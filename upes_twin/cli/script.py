@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import os
 
-import rerun as rr
+from upes_twin.cli.run import add_rerun_args
 
 
 def parser(description: str) -> argparse.ArgumentParser:
-    """An argparse parser with the run options and Rerun's own flags (rr.script_add_args)."""
+    """An argparse parser with the run options and Rerun's own script flags."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--controller", help="use this controller on every driven joint")
     p.add_argument("--seed", type=int, help="override the scenario's seed (an integer >= 0)")
@@ -17,7 +17,7 @@ def parser(description: str) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the duration [s] (> 0 and <= 3600)")
     p.add_argument("--json", help="write what redoes the run to this JSON file")
     p.add_argument("--debug", action="store_true", help="on an error, print the traceback too")
-    rr.script_add_args(p)
+    add_rerun_args(p)
     return p
 
 
