@@ -22,7 +22,7 @@ SHORT_S = 1.0
 @pytest.mark.parametrize("name", sorted(bundled()))
 def test_bundled_scenario_runs_and_stays_physical(name):
     scn, path = load_scenario(name)
-    runs = expand_sweep(scn)
+    runs = list(expand_sweep(scn))
     for case in {runs[0].name: runs[0], runs[-1].name: runs[-1]}.values():  # a sweep's two ends
         res = run(case.model_copy(update={"duration_s": SHORT_S}), path)
         cell = res.params.load_cell
