@@ -210,6 +210,17 @@ class Twin:
         self.measured = self.sample[0].tolist()
 
     @property
+    def chamber_pressure_pa(self) -> np.ndarray:
+        """PMA chamber pressure [Pa, gauge] (4,), exact (not rounded like ``pressure_bar``); live:
+        the regulator's own array, advanced in place by every step (copy it to keep it)."""
+        return self.regulator.p_pa
+
+    def set_supply_bar(self, p_bar: float, joint: int | str | None = None) -> None:
+        """Supply (inlet) pressure of the regulators [bar, gauge] from now on: of one joint (index
+        or name) or of all (None). A regulator delivers at most min(its maximum, supply)."""
+        self.regulator.set_supply_bar(p_bar, joint)
+
+    @property
     def observation(self) -> np.ndarray:
         """A copy of the latest sample, (len(OBSERVATION), 4): rows named by OBSERVATION."""
         return self.sample.copy()
