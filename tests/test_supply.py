@@ -106,7 +106,8 @@ def test_compressor_mode_is_constant_on_the_twin():
     supplies = []
     for _ in range(400):
         twin.step(np.full(4, 4.0))
-        supplies.append(air.apply(twin))
+        supplies.append(air.step(twin.chamber_pressure_pa, twin.sample[3]))
+        twin.set_supply_bar(supplies[-1])
     assert_array_equal(supplies, sp.compressor_bar)
     assert_array_equal(twin.regulator.supply_bar, sp.compressor_bar)
     assert air.drawn_kg > 0 and air.tank_bar == pytest.approx(sp.tank_fill_bar)

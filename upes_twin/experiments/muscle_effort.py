@@ -61,7 +61,8 @@ from upes_twin.control import controller as registry
 from upes_twin.joints import JOINTS, SIDES, joint_kind
 from upes_twin.params import TwinParams, with_overrides
 from upes_twin.plant.model import PULLEY_RADIUS_M, Load, build_model, build_spec
-from upes_twin.plant.twin import Twin
+from upes_twin.plant.twin import OBSERVATION, Twin
+from upes_twin.sim.loop import ClosedLoop, Drive
 from upes_twin.sim.trajectories import quintic_profile
 from upes_twin.wearer.anthropometry import Wearer
 from upes_twin.wearer.emg import EmgParams, benefit, iemg, synthesize
@@ -321,7 +322,8 @@ def simulate_lift(
     """One lift of the wearer ``tp.wearer`` holding ``tp.load`` in each hand in ``condition``.
 
     ``desired`` (samples, 4, 3): the assisted condition's force reference; default: the module's
-    rule (:func:`assist_force`). ``seed`` seeds the twin's sensors.
+    rule (:func:`assist_force`). ``seed`` seeds the twin's sensors. The closed loop
+    (:class:`upes_twin.sim.loop.ClosedLoop`) applies the wearer's torque every sample.
     """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; allowed: {', '.join(CONDITIONS)}")
@@ -338,34 +340,27 @@ def simulate_lift(
         params.wearer_control,
     )
     t, q_ref, qd_ref, qdd_ref = lift_timeline(params, twin.dt)
-    n = t.size
-    ctrls = []
+    drives = []
     if condition == "assisted":
         if desired is None:
             desired = assist_force(tp, params, t, q_ref)
-        for j, name in enumerate(JOINTS):
-            ctrls.append((j, registry.create(params.rule.controller, joint_kind(name), twin.dt)))
+        name = params.rule.controller
+        for j in JOINTS:
+            drives.append(Drive(j, name, registry.create(name, joint_kind(j), twin.dt)))
     else:
-        desired = np.zeros((n, len(JOINTS), 3))
-    refs = [
-        (j, c, desired[:, j, 0].tolist(), desired[:, j, 1].tolist(), desired[:, j, 2].tolist())
-        for j, c in ctrls
-    ]
-    times = t.tolist()
-    q = np.zeros((n, len(JOINTS)))
-    torque = np.zeros_like(q)
-    force = np.zeros_like(q)
-    u = np.zeros(len(JOINTS))
-    for k in range(n):
-        obs = twin.observation  # read afresh each sample (it may be a new array)
-        q[k] = obs[4]
-        force[k] = obs[1]
-        y = obs[0].tolist()
-        for j, c, xd, vd, ad in refs:
-            u[j] = c.update(times[k], y[j], xd[k], vd[k], ad[k])
-        torque[k] = wearer.apply(d, q_ref[k], qd_ref[k], qdd_ref[k])
-        if k + 1 < n:
-            twin.step(u)
+        desired = np.zeros((t.size, len(JOINTS), 3))
+    torque = np.zeros((t.size, len(JOINTS)))
+    apply, refs = wearer.apply, list(zip(q_ref, qd_ref, qdd_ref, strict=True))
+
+    def wearer_torque(k: int) -> None:
+        """The wearer's torque [N m] of sample k, applied and kept."""
+        torque[k] = apply(d, *refs[k])
+
+    loop = ClosedLoop(twin, drives, desired, record_signals=False)
+    loop.run(each_sample=(wearer_torque,))
+    obs = loop.observation
+    q = obs[:, OBSERVATION.index("joint_angle_rad")].copy()
+    force = obs[:, OBSERVATION.index("cable_tension_N")].copy()
     return LiftRun(
         condition, t, q, q_ref, torque, force, desired[:, :, 0].copy(), params.rule.settle_s
     )

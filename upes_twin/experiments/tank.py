@@ -4,8 +4,9 @@ A *use* is one lift with the assist: all four PMAs inflated to the force the tas
 deflated (the VPPM vents: the air is lost). Each lift here is driven end to end by the stack a run
 uses: a scripted gesture (fist, then fingers spread) ->
 :class:`~upes_twin.control.modes.ModeManager`
-(Eq. 38 up over ``rise_s``, hold, Eq. 38 down) -> one controller per joint -> :class:`Twin`, with
-:class:`~upes_twin.plant.supply.AirSupply` setting the regulators' supply after every sample.
+(Eq. 38 up over ``rise_s``, hold, Eq. 38 down) -> one controller per joint -> :class:`Twin`, in
+the closed loop of :class:`~upes_twin.sim.loop.ClosedLoop`, whose supply hook
+(:meth:`~upes_twin.plant.supply.AirSupply.step`) sets the regulators' supply after every sample.
 
 The task's force, a stated rule: each joint's assist carries the held load's gravity torque at the
 working posture, tau_j = -J_j^T m g (the load's COM Jacobian in MuJoCo), as cable force tau_j / R
@@ -46,7 +47,8 @@ from upes_twin.plant.supply import (
     tank_volume_for_uses,
     use_air_kg,
 )
-from upes_twin.plant.twin import Twin
+from upes_twin.plant.twin import OBSERVATION, Twin
+from upes_twin.sim.loop import ClosedLoop, Drive, mode_reference
 
 #: A lift succeeds if every joint's mean force over the hold's last second is within this of
 #: its target [N] (twice the paper's worst max |e| under load, Table 6: 4.8 N).
@@ -142,7 +144,6 @@ def _run_lifts(
     twin = Twin(params, seed)
     dt = twin.dt
     air = AirSupply(supply, params.pma)
-    air.apply(twin)
     presets = {**PRESETS, _TASK_MODE: tuple(float(f) for f in target_n)}
     modes = ModeManager(ModeParams(presets=presets, transition_s=rise_s))
     lift_s = 2 * rise_s + hold_s + rest_s
@@ -154,46 +155,33 @@ def _run_lifts(
         spans.append((t0, t0 + rise_s + hold_s, t0 + lift_s))
     intent = ScriptedIntent(GestureScript(events=events, gesture_modes=_GESTURES))
     intent.reset(np.random.default_rng(seed))
-    ctrls = [registry.create(controller, joint_kind(j), dt) for j in JOINTS]
     n = int(round((lead_s + n_lifts * lift_s) / dt)) + 1
-    out = {
-        "t": np.arange(n) * dt,
-        "tank_bar": np.zeros(n),
-        "drawn_kg": np.zeros(n),
-        "desired_n": np.zeros((n, 4)),
-        "force_n": np.zeros((n, 4)),
-        "pressure_bar": np.zeros((n, 4)),
-        "voltage_v": np.zeros((n, 4)),
-        "contraction": np.zeros((n, 4)),
+    t = np.arange(n) * dt
+    drives = [Drive(j, controller, registry.create(controller, joint_kind(j), dt)) for j in JOINTS]
+    loop = ClosedLoop(twin, drives, mode_reference(intent, modes, t), record_signals=False)
+    tank_bar, drawn_kg = np.zeros(n), np.zeros(n)
+
+    def book_air(k: int) -> None:
+        """The supply pressure [bar] and the air drawn so far [kg] at sample k."""
+        tank_bar[k] = air.supply_bar
+        drawn_kg[k] = air.drawn_kg
+
+    loop.run(each_sample=(book_air,), supply=air.step)
+    obs = loop.observation
+    return {
+        "t": loop.t,
+        "tank_bar": tank_bar,
+        "drawn_kg": drawn_kg,
+        "desired_n": loop.desired[:, :, 0].copy(),
+        "force_n": obs[:, OBSERVATION.index("measured_force_N")].copy(),
+        "pressure_bar": obs[:, OBSERVATION.index("pressure_bar")].copy(),
+        "contraction": obs[:, OBSERVATION.index("contraction")].copy(),
+        "voltage_v": loop.voltage,
+        "spans": [
+            (int(round(a / dt)), int(round(b / dt)), min(int(round(c / dt)), n - 1))
+            for a, b, c in spans
+        ],
     }
-    u = np.zeros(len(JOINTS))
-    ref = np.zeros((len(JOINTS), 3))
-    times = out["t"].tolist()
-    for k in range(n):
-        tk = times[k]
-        requested = intent.update(tk)
-        if requested is not None:
-            modes.request(tk, requested)
-        modes.reference(tk, ref)
-        y = twin.observation[0].tolist()
-        r = ref.tolist()
-        for j, c in enumerate(ctrls):
-            u[j] = c.update(tk, y[j], r[j][0], r[j][1], r[j][2])
-        out["desired_n"][k] = ref[:, 0]
-        out["force_n"][k] = twin.observation[0]
-        out["pressure_bar"][k] = twin.observation[2]
-        out["contraction"][k] = twin.observation[3]
-        out["voltage_v"][k] = u
-        out["tank_bar"][k] = air.supply_bar
-        out["drawn_kg"][k] = air.drawn_kg
-        if k + 1 < n:
-            twin.step(u)
-            air.apply(twin)
-    out["spans"] = [
-        (int(round(a / dt)), int(round(b / dt)), min(int(round(c / dt)), n - 1))
-        for a, b, c in spans
-    ]
-    return out
 
 
 def size_tank(

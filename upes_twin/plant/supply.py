@@ -10,7 +10,7 @@ the twin.
   :class:`SupplyParams` for why not a 200-300 bar cylinder). Every inflation draws its air from
   the tank, every deflation vents it to the atmosphere (the VPPM exhausts; the air is lost). The
   tank pressure falls use by use; once it is below the pressure a PMA needs, the regulator can no
-  longer reach its set point: the supply passed to ``Regulator.set_supply_bar`` clamps the
+  longer reach its set point: the supply passed to ``Twin.set_supply_bar`` clamps the
   chamber pressure to min(max_pressure, tank).
 
 Gas model: ideal gas, air R = 287.05 J/(kg K). In the PMA, the tubing and the tank the gas is at
@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -46,9 +46,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from upes_twin.errors import ConfigError
 from upes_twin.joints import JOINTS
 from upes_twin.plant.pma import PmaParams, make_pma, rest_lengths_m
-
-if TYPE_CHECKING:
-    from upes_twin.plant.twin import Twin
 
 PA_PER_BAR = 1e5
 #: Specific gas constant of dry air [J/(kg K)].
@@ -157,8 +154,9 @@ class PmaVolume:
 class AirSupply:
     """The supply pressure seen by the four regulators, with the air the PMAs take and vent.
 
-    Call :meth:`step` after every control sample with the chamber pressures and contractions (or
-    :meth:`apply` with the twin, which also hands the new supply pressure to its regulator).
+    Call :meth:`step` after every control sample with the chamber pressures and contractions; it
+    returns the supply pressure to hand to the regulators (the closed loop's ``supply`` hook,
+    :class:`upes_twin.sim.loop.ClosedLoop`, does both).
     """
 
     def __init__(
@@ -227,12 +225,6 @@ class AirSupply:
         if self.params.mode == "tank":
             self.tank_kg -= gained
         return self.supply_bar
-
-    def apply(self, twin: Twin) -> float:
-        """:meth:`step` on the twin's latest sample, then set its regulators' supply [bar]."""
-        supply = self.step(twin.regulator.pressure_pa, twin.observation[3])
-        twin.regulator.set_supply_bar(supply)
-        return supply
 
     def refill(self) -> None:
         """Fill the tank back to ``tank_fill_bar`` (counters kept)."""

@@ -1,9 +1,11 @@
-"""The closed loop: a scenario's controllers drive the twin; the run's signals and metrics."""
+"""A scenario run: its controllers, reference, disturbances and callbacks on the shared closed
+loop (:mod:`upes_twin.sim.loop`); the run's signals and metrics."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +18,7 @@ from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams
 from upes_twin.plant.twin import OBSERVATION, Twin
 from upes_twin.sim import metrics
+from upes_twin.sim.loop import ClosedLoop, Drive, mode_reference
 from upes_twin.sim.scenario import Scenario, scenario_params
 from upes_twin.sim.trajectories import evaluate, jump_times
 
@@ -51,14 +54,22 @@ class RunResult:
         return self.observation[:, OBSERVATION.index(name), :]
 
 
-def _schedule(scn: Scenario, n: int, dt: float) -> list[tuple[int, int, float]]:
-    """Disturbance events as (sample, dof joint index, torque change [N m])."""
+def _add_torque(applied: np.ndarray, dof: int, dtau: float) -> None:
+    """A disturbance's torque change dtau [N m] on one dof of MuJoCo's ``qfrc_applied``."""
+    applied[dof] += dtau
+
+
+def _disturbances(scn: Scenario, twin: Twin, n: int) -> list[tuple[int, Callable[[], None]]]:
+    """The scenario's torque steps as the loop's scheduled calls: (sample, change), in order."""
     events = []
     for dist in scn.disturbance:
         j = JOINTS.index(dist.joint)
-        events.append((round(dist.t0 / dt), j, dist.torque_Nm))
-        events.append((round((dist.t0 + dist.duration_s) / dt), j, -dist.torque_Nm))
-    return sorted(e for e in events if e[0] < n)
+        events.append((round(dist.t0 / twin.dt), j, dist.torque_Nm))
+        events.append((round((dist.t0 + dist.duration_s) / twin.dt), j, -dist.torque_Nm))
+    applied, dof = twin.data.qfrc_applied, twin.index.dof_adr
+    return [
+        (k, partial(_add_torque, applied, dof[j], dtau)) for k, j, dtau in sorted(events) if k < n
+    ]
 
 
 def assist_mode_reference(scn: Scenario, t: np.ndarray, seed: int) -> np.ndarray:
@@ -81,7 +92,7 @@ def assist_mode_reference(scn: Scenario, t: np.ndarray, seed: int) -> np.ndarray
         np.random.default_rng([seed, 1]),
         f"{scn.name}: assist_modes",
     )
-    return np.array([manager.update(tk, source.update(tk)).copy() for tk in t.tolist()])
+    return mode_reference(source, manager, t)
 
 
 def run(
@@ -111,83 +122,44 @@ def run(
     t = np.arange(n) * dt
     desired = np.zeros((n, len(JOINTS), 3))
     modes = assist_mode_reference(scn, t, seed) if scn.assist_modes else None
-    ctrls, names, gains = [], {}, {}
+    drives, gains = [], {}
     for spec in scn.joint:
         j = JOINTS.index(spec.name)
         desired[:, j, :] = modes[:, j, :] if modes is not None else evaluate(spec.trajectory, t)
         name = controller or scn.controller_of(spec)
         where_txt = f"{where or scn.name}: joint {spec.name} gains"
         ctrl = registry.create(name, joint_kind(spec.name), dt, spec.gains, where_txt)
-        ctrls.append((j, ctrl))
-        names[spec.name] = name
+        drives.append(Drive(spec.name, name, ctrl))
         gains[spec.name] = registry.controller_params(
             name, joint_kind(spec.name), spec.gains
         ).model_dump()
-    driven = [JOINTS[j] for j, _ in ctrls]
-    events = _schedule(scn, n, dt)
-    dof = twin.index.dof_adr
-    applied = twin.data.qfrc_applied
-    every = max(1, round(PROGRESS_EVERY_S / dt))
-    times = t.tolist()
-    voltage = np.zeros((n, len(JOINTS)))
-    obs = np.zeros((n, len(OBSERVATION), len(JOINTS)))
-    signals = {JOINTS[j]: np.zeros((n, len(c.SIGNALS))) for j, c in ctrls}
+    loop = ClosedLoop(twin, drives, desired)
     result = RunResult(
         scn,
         params,
-        t,
+        loop.t,
         desired,
-        voltage,
-        obs,
-        driven,
-        names,
+        loop.voltage,
+        loop.observation,
+        [d.joint for d in drives],
+        {d.joint: d.name for d in drives},
         gains,
-        signals,
-        {JOINTS[j]: tuple(c.SIGNALS) for j, c in ctrls},
+        loop.signals,
+        {d.joint: tuple(d.controller.SIGNALS) for d in drives},
         plant=(twin.model, twin.index),
     )
-    # Each sample goes straight into the result's arrays: no objects pile up over the run.
-    chunk = max(1, round(chunk_s / dt)) if on_chunk is not None and chunk_s else n + 1
-    u = [0.0] * len(JOINTS)
-    # Per driven joint: its update and signals methods, where its signals go, its reference as
-    # lists of floats (the controllers do float arithmetic, not numpy scalar arithmetic).
-    loops = [
-        (
-            j,
-            c.update,
-            c.signals,
-            signals[JOINTS[j]],
-            desired[:, j, 0].tolist(),
-            desired[:, j, 1].tolist(),
-            desired[:, j, 2].tolist(),
-        )
-        for j, c in ctrls
-    ]
-    step, sample = twin.step, twin.sample
-    next_event = events[0][0] if events else n
+    # Scheduled calls, in the order the loop makes them within a sample.
+    at: list[tuple[int, Callable[[], object]]] = []
     if on_chunk is not None:
-        on_chunk(result, 0, 0)
-    for k in range(n):
-        obs[k] = sample
-        y = twin.measured
-        tk = times[k]
-        for j, update, signals_of, kept, xd, vd, ad in loops:
-            u[j] = update(tk, y[j], xd[k], vd[k], ad[k])
-            kept[k] = signals_of()
-        voltage[k] = u
-        if k == next_event:
-            while events and events[0][0] == k:
-                _, j, dtau = events.pop(0)
-                applied[dof[j]] += dtau
-            next_event = events[0][0] if events else n
-        if k + 1 < n:
-            step(u)
-        if progress is not None and k % every == 0:
-            progress(tk)
-        if (k + 1) % chunk == 0:
-            on_chunk(result, k + 1 - chunk, k + 1)
-    if on_chunk is not None and n % chunk:
-        on_chunk(result, n - n % chunk, n)
+        at.append((0, partial(on_chunk, result, 0, 0)))
+    if progress is not None:  # after sample k, the time of sample k: 0, 1, 2, ... s
+        every = max(1, round(PROGRESS_EVERY_S / dt))
+        at += [(k + 1, partial(progress, tk)) for k, tk in enumerate(t.tolist()) if k % every == 0]
+    if on_chunk is not None:
+        chunk = max(1, round(chunk_s / dt)) if chunk_s else n
+        at += [(k1, partial(on_chunk, result, k1 - chunk, k1)) for k1 in range(chunk, n, chunk)]
+        at.append((n, partial(on_chunk, result, (n - 1) // chunk * chunk, n)))
+    loop.run(at=at + _disturbances(scn, twin, n))
     result.metrics = compute_metrics(result)
     return result
 

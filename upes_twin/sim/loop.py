@@ -1,0 +1,178 @@
+"""The closed loop every experiment runs: one controller per driven joint reads the load cell,
+returns its regulator voltage, the twin steps; the experiment's own parts come in as hooks.
+
+Per control sample k (time t_k = k dt):
+
+1. the scheduled calls of sample k (``at``: disturbances, progress, recorder chunks), before it;
+2. the twin's sample goes into ``observation[k]``;
+3. each driven joint's controller turns the measured force [N] and the reference
+   (force [N], rate [N/s], acceleration [N/s^2]) into a voltage [V]; its signals go into
+   ``signals[joint][k]`` (when recorded); the voltages into ``voltage[k]``;
+4. the per-sample hooks ``each_sample(k)`` (e.g. the wearer's torque);
+5. the twin steps with the voltages held (not after the last sample), then the air supply books
+   the new state and returns the regulators' supply pressure [bar] (``supply``).
+
+The reference is computed before the run, sample by sample as the device would (the intent
+sources and the mode manager do not depend on the plant). Nothing is allocated, logged or
+checked per sample for a hook that is not used: the scheduled calls split the run into spans of
+samples that run without any test, and the hook lists are built once. A controller's exception
+becomes :class:`~upes_twin.errors.ControllerFailure` naming the controller, joint and time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from upes_twin.errors import ControllerFailure
+from upes_twin.joints import JOINTS
+from upes_twin.plant.twin import OBSERVATION, Twin
+
+if TYPE_CHECKING:
+    from upes_twin.control.controller import Controller
+    from upes_twin.control.intent import IntentSource
+    from upes_twin.control.modes import ModeManager
+
+_CONTRACTION = OBSERVATION.index("contraction")
+
+#: ``supply(chamber_pressure_pa, contraction)``: books the twin's latest state (chamber gauge
+#: pressure [Pa] and PMA contraction [-], (4,) each, live arrays: read, do not keep) and returns
+#: the regulators' supply pressure for the next step [bar, gauge], e.g.
+#: :meth:`upes_twin.plant.supply.AirSupply.step`.
+SupplyHook = Callable[[np.ndarray, np.ndarray], float]
+
+
+@dataclass(frozen=True)
+class Drive:
+    """One driven joint: its controller plugin and the name it is registered under."""
+
+    joint: str  #: one of JOINTS
+    name: str  #: the controller's registry name (reported when it fails)
+    controller: Controller
+
+
+def mode_reference(source: IntentSource, manager: ModeManager, t: np.ndarray) -> np.ndarray:
+    """The reference the mode manager gives at times t [s] (n,), driven sample by sample by the
+    intent source's requests, as the device would: force [N], rate [N/s], acceleration [N/s^2],
+    (n, 4, 3). Neither depends on the plant, so it is computed before the run."""
+    out = np.empty((t.size, len(JOINTS), 3))
+    for k, tk in enumerate(t.tolist()):
+        requested = source.update(tk)
+        if requested is not None:
+            manager.request(tk, requested)
+        manager.reference(tk, out[k])
+    return out
+
+
+def _no_step(u: list[float]) -> None:
+    """The last sample is not stepped: nothing comes after it."""
+
+
+class ClosedLoop:
+    """The loop of one run of ``twin`` (freshly reset) with ``drives`` tracking ``desired``.
+
+    ``desired`` (samples, 4, 3): force [N], rate [N/s], acceleration [N/s^2] per joint, JOINTS
+    order; its length sets the samples, t = k dt. The output arrays exist from construction
+    (a recorder may hold them before the run): ``observation`` (samples, len(OBSERVATION), 4),
+    ``voltage`` (samples, 4) [V], ``signals[joint]`` (samples, len(SIGNALS)) if
+    ``record_signals``. Undriven joints get 0 V.
+    """
+
+    def __init__(
+        self,
+        twin: Twin,
+        drives: Sequence[Drive],
+        desired: np.ndarray,
+        *,
+        record_signals: bool = True,
+    ) -> None:
+        self.twin = twin
+        self.drives = tuple(drives)
+        self.desired = desired
+        self.n = n = desired.shape[0]
+        self.t = np.arange(n) * twin.dt
+        self.observation = np.zeros((n, len(OBSERVATION), len(JOINTS)))
+        self.voltage = np.zeros((n, len(JOINTS)))
+        self.signals = (
+            {d.joint: np.zeros((n, len(d.controller.SIGNALS))) for d in self.drives}
+            if record_signals
+            else {}
+        )
+
+    def run(
+        self,
+        *,
+        each_sample: Iterable[Callable[[int], object]] = (),
+        supply: SupplyHook | None = None,
+        at: Iterable[tuple[int, Callable[[], object]]] = (),
+    ) -> None:
+        """Run every sample once (module docstring for the order within a sample).
+
+        ``each_sample``: called with k after the controllers of sample k. ``supply``: called
+        before the first sample and after each step (see SupplyHook).
+        ``at``: (k, fn) pairs, fn() called before sample k (k = samples: after the last one),
+        in the given order within a sample.
+        """
+        n, twin = self.n, self.twin
+        calls: dict[int, list[Callable[[], object]]] = {}
+        for k, fn in at:
+            if not 0 <= k <= n:
+                raise ValueError(f"scheduled call at sample {k} outside 0-{n}")
+            calls.setdefault(k, []).append(fn)
+        bounds = sorted({0, max(n - 1, 0), n, *calls})
+        # Per driven joint: its update method and its reference as lists of floats (the
+        # controllers do float arithmetic, not numpy scalar arithmetic).
+        drives = [
+            (
+                JOINTS.index(d.joint),
+                d.controller.update,
+                self.desired[:, JOINTS.index(d.joint), 0].tolist(),
+                self.desired[:, JOINTS.index(d.joint), 1].tolist(),
+                self.desired[:, JOINTS.index(d.joint), 2].tolist(),
+            )
+            for d in self.drives
+        ]
+        sinks = [
+            (JOINTS.index(d.joint), d.controller.signals, self.signals[d.joint])
+            for d in self.drives
+            if d.joint in self.signals
+        ]
+        names = {JOINTS.index(d.joint): d.name for d in self.drives}
+        hooks = tuple(each_sample)
+        after: tuple[Callable[[], object], ...] = ()
+        if supply is not None:
+            set_supply, chamber_pa = twin.set_supply_bar, twin.chamber_pressure_pa
+            eps = twin.sample[_CONTRACTION]
+            set_supply(supply(chamber_pa, eps))
+            after = (lambda: set_supply(supply(chamber_pa, eps)),)
+        obs, voltage, sample, times = self.observation, self.voltage, twin.sample, self.t.tolist()
+        step = twin.step
+        u = [0.0] * len(JOINTS)
+        j = -1
+        for k0, k1 in zip(bounds, bounds[1:], strict=False):
+            for fn in calls.get(k0, ()):
+                fn()
+            if k1 == n:
+                step, after = _no_step, ()
+            for k in range(k0, k1):
+                obs[k] = sample
+                y = twin.measured
+                tk = times[k]
+                try:  # free in CPython 3.11+ until something raises
+                    for j, update, xd, vd, ad in drives:
+                        u[j] = update(tk, y[j], xd[k], vd[k], ad[k])
+                    for j, signals_of, kept in sinks:  # noqa: B007 (j: read by the except)
+                        kept[k] = signals_of()
+                except Exception as err:
+                    raise ControllerFailure(names[j], JOINTS[j], tk, err) from err
+                voltage[k] = u
+                for hook in hooks:
+                    hook(k)
+                step(u)
+                for hook in after:
+                    hook()
+        for fn in calls.get(n, ()):
+            fn()
