@@ -123,23 +123,26 @@ class ClosedLoop:
                 raise ValueError(f"scheduled call at sample {k} outside 0-{n}")
             calls.setdefault(k, []).append(fn)
         bounds = sorted({0, max(n - 1, 0), n, *calls})
-        # Per driven joint: its update method and its reference as lists of floats (the
-        # controllers do float arithmetic, not numpy scalar arithmetic).
-        drives = [
-            (
-                JOINTS.index(d.joint),
-                d.controller.update,
-                self.desired[:, JOINTS.index(d.joint), 0].tolist(),
-                self.desired[:, JOINTS.index(d.joint), 1].tolist(),
-                self.desired[:, JOINTS.index(d.joint), 2].tolist(),
+        # Per driven joint: its update and signals methods, where its signals go, its reference
+        # as lists of floats (the controllers do float arithmetic, not numpy scalar arithmetic).
+        # Signals not recorded: the builtin ``tuple`` (returns the empty tuple) into a scratch
+        # list, ~40 ns a joint against ~500 ns for a plugin's signals() into an array row.
+        scratch: list[tuple[float, ...]] = [()] * n
+        drives = []
+        for d in self.drives:
+            j, kept = JOINTS.index(d.joint), self.signals.get(d.joint)
+            ref = self.desired[:, j, :]
+            drives.append(
+                (
+                    j,
+                    d.controller.update,
+                    tuple if kept is None else d.controller.signals,
+                    scratch if kept is None else kept,
+                    ref[:, 0].tolist(),
+                    ref[:, 1].tolist(),
+                    ref[:, 2].tolist(),
+                )
             )
-            for d in self.drives
-        ]
-        sinks = [
-            (JOINTS.index(d.joint), d.controller.signals, self.signals[d.joint])
-            for d in self.drives
-            if d.joint in self.signals
-        ]
         names = {JOINTS.index(d.joint): d.name for d in self.drives}
         hooks = tuple(each_sample)
         after: tuple[Callable[[], object], ...] = ()
@@ -151,7 +154,6 @@ class ClosedLoop:
         obs, voltage, sample, times = self.observation, self.voltage, twin.sample, self.t.tolist()
         step = twin.step
         u = [0.0] * len(JOINTS)
-        j = -1
         for k0, k1 in zip(bounds, bounds[1:], strict=False):
             for fn in calls.get(k0, ()):
                 fn()
@@ -162,9 +164,8 @@ class ClosedLoop:
                 y = twin.measured
                 tk = times[k]
                 try:  # free in CPython 3.11+ until something raises
-                    for j, update, xd, vd, ad in drives:
+                    for j, update, signals_of, kept, xd, vd, ad in drives:
                         u[j] = update(tk, y[j], xd[k], vd[k], ad[k])
-                    for j, signals_of, kept in sinks:  # noqa: B007 (j: read by the except)
                         kept[k] = signals_of()
                 except Exception as err:
                     raise ControllerFailure(names[j], JOINTS[j], tk, err) from err
