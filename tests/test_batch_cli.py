@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from upes_twin.sim.batch import Job, discard_unfinished, pool_map
+from upes_twin.experiments.batch import Job, discard_unfinished, pool_map
 
 BASE = (
     'duration_s = {duration}\n[[joint]]\nname = "left_elbow"\n'

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from upes_twin.sim import bench
+from upes_twin.experiments import bench
 
 BURN = "import time\nt = time.perf_counter()\nwhile time.perf_counter() - t < 5: pass"
 
@@ -40,10 +40,12 @@ def test_this_process_cpu_is_its_own():
     while time.process_time() - start < 0.5:
         pass
     after = bench._cpu_seconds()
-    busy, _, mine = (b - a for a, b in zip(before, after, strict=True))
+    busy, stolen, mine = (b - a for a, b in zip(before, after, strict=True))
     tick = 1.0 / os.sysconf("SC_CLK_TCK")
     assert mine >= 0.5 - 2 * tick
-    assert busy >= mine - 2 * tick
+    # The guest kernel may charge time the hypervisor stole to this process, and /proc/stat
+    # counts it as steal, not busy: the process's CPU shows in busy + stolen.
+    assert busy + stolen >= mine - 2 * tick
 
 
 def test_machine_load_subtracts_this_process(monkeypatch):

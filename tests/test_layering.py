@@ -7,7 +7,8 @@ Rule (a module may import the modules of its own layer and of the layers listed 
   MuJoCo model is fitted to the wearer's anthropometry); the wearer imports no other layer;
 - ``control`` may import plant and wearer (e.g. the regulator's voltage range);
 - ``sim`` may import plant, wearer and control;
-- ``experiments`` may import sim and below; ``viewer`` may import sim and below;
+- ``viewer`` may import sim and below; ``experiments`` (many runs: batches, the paper's
+  experiments, the bench) may import viewer, sim and below;
 - ``cli`` may import anything;
 - shared basics, importable by every layer: ``errors``, ``joints``, ``files``, ``plugins``,
   ``resources``, ``units``, ``quintic`` (pure polynomial arithmetic), ``params`` and the package
@@ -33,7 +34,7 @@ ALLOWED = {
     "wearer": {"wearer"},
     "control": {"control", "plant", "wearer"},
     "sim": {"sim", "control", "plant", "wearer"},
-    "experiments": {"experiments", "sim", "control", "plant", "wearer"},
+    "experiments": {"experiments", "viewer", "sim", "control", "plant", "wearer"},
     "viewer": {"viewer", "sim", "control", "plant", "wearer"},
     "cli": {"cli", "experiments", "viewer", "sim", "control", "plant", "wearer"},
 }
@@ -45,12 +46,6 @@ PARAMS_FORBIDDEN = {
     "experiments",
     "viewer",
     "cli",
-}
-#: Known remaining violations (importer, imported), each to be removed when it is fixed.
-KNOWN: set[tuple[str, str]] = {
-    ("sim.batch", "viewer.recording"),  # batch writes .rrd recordings
-    ("sim.bench", "viewer.recording"),
-    ("sim.bench", "experiments.report"),  # the generic text table lives in experiments.report
 }
 
 
@@ -103,16 +98,10 @@ def _violations() -> set[tuple[str, str]]:
 
 
 def test_no_module_imports_a_layer_above_its_own():
-    new = _violations() - KNOWN
+    new = _violations()
     assert not new, "imports against the layering (module docstring): " + ", ".join(
         f"{a} -> {b}" for a, b in sorted(new)
     )
-
-
-def test_known_violations_are_still_there():
-    """An entry of KNOWN that no longer occurs must be removed from it."""
-    gone = KNOWN - _violations()
-    assert not gone, f"fixed, remove from KNOWN: {sorted(gone)}"
 
 
 def test_the_checker_sees_a_back_arrow(tmp_path):

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_controllers import third_party_plugin  # noqa: F401  (fixture)
 
 from upes_twin.control import controller as registry
 from upes_twin.errors import ControllerFailure

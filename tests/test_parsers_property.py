@@ -67,7 +67,7 @@ def toml_value(value: Any) -> str:
     if isinstance(value, str):
         escaped = (c if c.isprintable() and c not in '"\\' else f"\\U{ord(c):08x}" for c in value)
         return '"' + "".join(escaped) + '"'
-    if isinstance(value, list):
+    if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     pairs = (f"{toml_value(str(k))} = {toml_value(v)}" for k, v in value.items())
     return "{" + ", ".join(pairs) + "}"

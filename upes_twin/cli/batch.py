@@ -20,7 +20,7 @@ DRY_RUN_SHOWN = 5
 
 
 def cmd_batch(args: argparse.Namespace) -> int:
-    from upes_twin.sim.batch import Interrupted, discard_unfinished, interrupted, run_many
+    from upes_twin.experiments.batch import Interrupted, discard_unfinished, interrupted, run_many
     from upes_twin.sim.scenario import check_sweep, load_scenario, sweep_size
 
     out_dir = Path(args.out)
@@ -61,7 +61,7 @@ def _points(loaded: list[tuple[Any, Path]]) -> Iterator[tuple[str, dict[str, Any
 
 def _jobs(loaded: list[tuple[Any, Path]], args: argparse.Namespace, out_dir: Path) -> Iterator[Any]:
     """One job per run, lazily."""
-    from upes_twin.sim.batch import Job
+    from upes_twin.experiments.batch import Job
     from upes_twin.sim.scenario import expand_sweep
 
     for scn, path in loaded:
@@ -73,8 +73,8 @@ def _jobs(loaded: list[tuple[Any, Path]], args: argparse.Namespace, out_dir: Pat
 def _report_batch(outcomes: list[Any], out_dir: Path, total: int, stopped: bool) -> int:
     """Summary files, the table and the last line; the exit code (0 all ok, 1 any failed, 130
     interrupted)."""
+    from upes_twin.experiments.batch import summary_rows, write_summary
     from upes_twin.experiments.report import table
-    from upes_twin.sim.batch import summary_rows, write_summary
 
     with _no_ctrl_c():  # the summary is written whole, to match the files beside it
         csv_path, json_path = write_summary(outcomes, out_dir)
@@ -125,9 +125,9 @@ def _no_ctrl_c() -> Iterator[None]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from upes_twin.experiments.batch import Interrupted
     from upes_twin.experiments.report import reproduction_tables
     from upes_twin.experiments.reproduce import reproduce
-    from upes_twin.sim.batch import Interrupted
 
     check_writable(args.json, args.markdown)
     check_writable(args.out, directory=True)

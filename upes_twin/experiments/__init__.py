@@ -1,1 +1,2 @@
-"""The paper's experiments beyond one run: its tables reproduced, muscle effort, the worn tank."""
+"""Many runs and what they show: batches, the paper's tables reproduced, muscle effort, the worn
+tank, the bench."""

@@ -54,6 +54,7 @@ import mujoco
 import numpy as np
 
 from upes_twin.control import controller as registry
+from upes_twin.experiments.batch import pool_map
 from upes_twin.joints import JOINTS, SIDES, joint_kind
 from upes_twin.params import TwinParams, with_overrides
 from upes_twin.params.assist import AssistParams as AssistParams
@@ -61,7 +62,6 @@ from upes_twin.params.assist import AssistRule as AssistRule
 from upes_twin.plant.model import PULLEY_RADIUS_M, Load, build_model, build_spec
 from upes_twin.plant.twin import OBSERVATION, Twin
 from upes_twin.quintic import quintic_profile
-from upes_twin.sim.batch import pool_map
 from upes_twin.sim.loop import ClosedLoop, Drive
 from upes_twin.wearer.anthropometry import Wearer
 from upes_twin.wearer.emg import benefit, iemg, synthesize
@@ -407,7 +407,7 @@ def run_family(
     progress: bool = True,
 ) -> list[CellResult]:
     """Every (subject, load) cell, in ``processes`` worker processes (default: one per core), with
-    :func:`upes_twin.sim.batch.pool_map` (Ctrl-C: :class:`~upes_twin.sim.batch.Interrupted`)."""
+    :func:`~upes_twin.experiments.batch.pool_map` (Ctrl-C: :class:`~.batch.Interrupted`)."""
     params = params or (base or TwinParams()).assist
     cells = [(s, m) for s in params.subjects for m in params.loads_kg]
     seeds = np.random.SeedSequence(params.seed).spawn(len(cells))

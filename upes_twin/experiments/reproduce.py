@@ -14,8 +14,8 @@ from typing import Any
 
 from upes_twin.control.controller import controller_params
 from upes_twin.errors import ConfigError
+from upes_twin.experiments.batch import Interrupted, Job, Outcome, discard_unfinished, run_many
 from upes_twin.joints import joint_kind
-from upes_twin.sim.batch import Interrupted, Job, Outcome, discard_unfinished, run_many
 from upes_twin.sim.scenario import bundled, load_scenario
 
 #: Twin within this factor of the paper's value, either way, counts as reproduced (the
@@ -177,7 +177,7 @@ def reproduce(
     """Run every experiment (and the variant) and build the report; ``assist`` adds the muscle-
     effort family of Sec. 5.3 (Fig. 18, Eq. 41) as the "assist" section.
 
-    Ctrl-C raises :class:`~upes_twin.sim.batch.Interrupted`; what the stopped runs left of their
+    Ctrl-C raises :class:`~.batch.Interrupted`; what the stopped runs left of their
     .rrd files in ``out_dir`` is cleaned up first."""
     main, variant = experiment_jobs(out_dir), experiment_jobs(out_dir, variant=True)
     since = time.time()

@@ -1,1 +1,1 @@
-"""Running things: scenarios, force trajectories, the closed loop, metrics, batches, bench."""
+"""Running one experiment: scenarios, force trajectories, the closed loop, metrics."""

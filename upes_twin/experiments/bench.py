@@ -40,9 +40,9 @@ from typing import Any
 
 import mujoco
 
+from upes_twin.experiments.batch import Job, run_many
 from upes_twin.experiments.report import table
 from upes_twin.plant.twin import Twin
-from upes_twin.sim.batch import Job, run_many
 from upes_twin.sim.scenario import load_scenario
 from upes_twin.sim.simulation import run
 
