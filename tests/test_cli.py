@@ -1,6 +1,7 @@
 """The command line: exit codes, one-line errors without traceback, nothing clobbered."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -31,6 +32,19 @@ def test_list_shows_scenarios_and_controllers():
     assert proc.returncode == 0, proc.stderr
     for name in ("noload_shoulder_140", "jump_elbow_pid", "ipsmc_leso", "pid", "psmc", "adrc"):
         assert name in proc.stdout
+
+
+def test_list_names_the_presets_a_scenario_may_use():
+    """Every wearer and load preset, with its numbers (Table 8: subject3 is 1.79 m, 86 kg), and
+    the intent sources."""
+    from upes_twin.plant.load import LOADS
+    from upes_twin.wearer.anthropometry import SUBJECTS
+
+    out = cli("list").stdout
+    for name in [*SUBJECTS, *LOADS, "scripted", "semg"]:
+        assert re.search(rf"^  {name}\b", out, re.M), name
+    assert "subject3     1.79 m, 86 kg" in out
+    assert "tube_4kg     4 kg at 0.095 m" in out
 
 
 @pytest.mark.parametrize(
@@ -138,7 +152,7 @@ def test_stdout_streams_a_valid_recording_and_keeps_text_off_stdout(tmp_path):
     assert b"RMSE" in proc.stderr  # the table went to stderr
     rrd = tmp_path / "live.rrd"
     rrd.write_bytes(proc.stdout)
-    from upes_twin.viewer.recording import read_series, verify_rrd
+    from upes_twin.viewer import read_series, verify_rrd
 
     verify_rrd(rrd)
     t, _ = read_series(rrd, "/plots/left_elbow/force", "measured")
@@ -173,7 +187,7 @@ def test_recording_does_not_change_the_simulation(tmp_path):
 def test_scenario_scripts_take_rerun_flags(tmp_path, script, flags, joint):
     from pathlib import Path
 
-    from upes_twin.viewer.recording import read_series
+    from upes_twin.viewer import read_series
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / script
     rrd = tmp_path / "s.rrd"

@@ -12,8 +12,10 @@ from upes_twin.files import atomic_write
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from upes_twin.control import controller
+    from upes_twin.control import controller, intent
+    from upes_twin.plant.load import LOADS
     from upes_twin.sim.scenario import bundled, load_scenario
+    from upes_twin.wearer.anthropometry import SUBJECTS
 
     print("Bundled scenarios:")
     for name in bundled():
@@ -26,6 +28,15 @@ def cmd_list(args: argparse.Namespace) -> int:
         print(f"  {name:<12} {doc[0] if doc else ''}")
         for kind, gains in cls.DEFAULTS.items():
             print(f"    {kind:<9} " + ", ".join(f"{k}={v}" for k, v in gains.items()))
+    print("\nIntent sources (scenario [assist_modes] intent):")
+    for name in intent.available():
+        print(f"  {name}")
+    print("\nWearer presets (scenario wearer = NAME; subject1-4 are the subjects of Table 8):")
+    for name, w in SUBJECTS.items():
+        print(f"  {name:<12} {w.height_m:g} m, {w.mass_kg:g} kg")
+    print("\nLoad presets (scenario load = NAME; mass in each hand, grip beyond the wrist):")
+    for name, load in LOADS.items():
+        print(f"  {name:<12} {load.mass_kg:g} kg at {load.lh_m:g} m")
     return 0
 
 

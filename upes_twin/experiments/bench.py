@@ -8,7 +8,7 @@ Compared on the same compiled model and the same simulated time (the bilateral s
 - ``bare_nstep``: MuJoCo alone, all steps in one ``mj_step(m, d, nstep=N)`` call;
 - ``twin``: the full closed-loop run (pneumatics, sensors, controllers, metrics);
 - ``twin_rrd``: the same run recorded into an .rrd file as ``upes-twin run --save`` does it
-  (:func:`upes_twin.viewer.recording.run_recorded`);
+  (:func:`upes_twin.viewer.run_recorded`);
 - batch speed-up: the same set of runs (8 per process at the most) on worker pools of 1..N
   processes, pool start-up included;
 - start-up, the time a user waits for a command: whole processes of ``upes-twin --help``,
