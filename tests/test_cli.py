@@ -205,7 +205,9 @@ def test_scenario_scripts_take_rerun_flags(tmp_path, script, flags, joint):
 def test_bench_reports_every_ratio(tmp_path):
     """A short benchmark (speed is measured here, never asserted in a test)."""
     out = tmp_path / "bench.json"
-    proc = cli("bench", "--duration", "0.5", "--jobs", "1", "--json", str(out))
+    proc = cli(
+        "bench", "--duration", "0.5", "--jobs", "1", "--startup-runs", "1", "--json", str(out)
+    )
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     for key in (
@@ -221,6 +223,9 @@ def test_bench_reports_every_ratio(tmp_path):
     assert data["twin_s"] > 0 and data["batch_speedup"]["1"] == 1.0
     assert "<= 2x bare" in proc.stdout
     assert set(data["machine_load"]) == {"single_process", "batch"}
+    # every installed controller's update() is timed (the target is in the table, not asserted)
+    assert set(data["controller_update_s"]) >= {"ipsmc_leso", "pid", "psmc", "adrc"}
+    assert all(s > 0 for s in data["controller_update_s"].values())
 
 
 def test_params_writes_a_file_that_loads_back(tmp_path):

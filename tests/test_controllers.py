@@ -8,7 +8,6 @@ without new test code. The third-party plugin comes from the ``third_party_plugi
 from __future__ import annotations
 
 import math
-import timeit
 
 import numpy as np
 import pytest
@@ -150,18 +149,6 @@ def test_describe_works(name):
     assert text.startswith(f"{name}: ")
     for field in controller_class(name).Params.model_fields:
         assert field in text
-
-
-@pytest.mark.parametrize("name", BUILTIN)
-def test_update_is_fast(name):
-    """update() costs well under 20 us (target < 5 us; measured about 0.4-0.7 us)."""
-    ctrl = create(name, "shoulder", DT_S)
-    ctrl.update(0.0, 100.0, 100.0, 0.0, 0.0)
-    n = 20000
-    best = (
-        min(timeit.repeat(lambda: ctrl.update(0.0, 100.0, 101.0, 2.0, 0.1), number=n, repeat=3)) / n
-    )
-    assert best < 20e-6
 
 
 # Max |xd - F| [N] on the nominal plant along the 260 N quintic (Eq. 38, tf = 10 s), measured

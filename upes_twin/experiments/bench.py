@@ -139,6 +139,28 @@ def startup(runs: int = 5) -> dict[str, Any]:
     }
 
 
+#: What a controller's update may cost per call [s]: at 200 Hz on 4 joints the loop has 5 ms per
+#: sample for everything, and the twin's own per-sample work is about 10 us (bench above).
+UPDATE_TARGET_S = 5e-6
+
+
+def controller_updates(calls: int = 20000, repeats: int = 3) -> dict[str, float]:
+    """Best time of one ``update`` call [s] for every installed controller (shoulder defaults, a
+    force error of 1 N)."""
+    import timeit
+
+    from upes_twin.control import controller as registry
+
+    out = {}
+    for name in registry.available():
+        ctrl = registry.create(name, "shoulder", 0.005)
+        ctrl.update(0.0, 100.0, 100.0, 0.0, 0.0)
+        call = partial(ctrl.update, 0.0, 100.0, 101.0, 2.0, 0.1)
+        runs = timeit.repeat(call, number=calls, repeat=repeats)
+        out[name] = min(runs) / calls
+    return out
+
+
 def _best_interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, float]:
     """The best wall time [s] of each of ``fns`` over ``repeats`` rounds, each round running every
     function once in turn (so a slow spell of the machine hits all of them, not one)."""
@@ -211,6 +233,7 @@ def bench(
     results["batch_speedup"] = {p: batch[1] / s for p, s in batch.items()}
     results["machine_load"] = {"single_process": single_load, "batch": batch_load}
     results["startup"] = startup(startup_runs) if startup_runs > 0 else None
+    results["controller_update_s"] = controller_updates()
     return results
 
 
@@ -268,6 +291,13 @@ def bench_table(r: dict[str, Any]) -> str:
             lines.append("  a busy machine: the ratios above may be inflated; run it again")
     if r.get("startup"):
         lines.append(startup_table(r["startup"]))
+    if r.get("controller_update_s"):
+        rows = [
+            [name, 1e6 * secs, f"<= {1e6 * UPDATE_TARGET_S:g}"]
+            for name, secs in r["controller_update_s"].items()
+        ]
+        lines.append("controllers: one update() call, best of 3 x 20000")
+        lines.append(table(["controller", "update [us]", "target [us]"], rows))
     return "\n".join(lines)
 
 
