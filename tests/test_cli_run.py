@@ -255,3 +255,17 @@ def test_no_display_line_only_when_a_viewer_was_asked_for():
     assert len(notes) == 1 and "--save FILE.rrd" in notes[0]
     quiet = subprocess.run([*base, "--duration", "0.2", "--headless"], **kw)
     assert quiet.returncode == 0 and "no display" not in quiet.stdout + quiet.stderr
+
+
+def test_batch_names_a_failing_controller_once(tmp_path):
+    """In batch, a plugin that raises is that run's one-line error, naming controller, joint and
+    time, with the plugin's file:line once (the loop's own line is not appended)."""
+    env = {"PYTHONPATH": os.pathsep.join([str(PLUGIN_DIR), os.environ.get("PYTHONPATH", "")])}
+    out = tmp_path / "b"
+    args = ("batch", "noload_elbow_140", "--controller", "failing", "--out", str(out), "--quiet")
+    proc = cli(*args, env=env)
+    assert proc.returncode == 1, proc.stderr
+    (row,) = json.loads((out / "summary.json").read_text())
+    error = row["error"]
+    assert "'failing'" in error and "left_elbow" in error and "t = 0.500 s" in error
+    assert error.count(".py:") == 1, error

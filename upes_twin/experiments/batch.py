@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 from tqdm import tqdm
 
-from upes_twin.errors import ConfigError
+from upes_twin.errors import ConfigError, ControllerFailure
 from upes_twin.files import atomic_write
 
 A = TypeVar("A")
@@ -79,7 +79,7 @@ def run_job(job: Job) -> Outcome:
             dict(scn.paper),
             rrd=job.rrd,
         )
-    except ConfigError as err:
+    except (ConfigError, ControllerFailure) as err:  # one line that already says where
         return Outcome(name, False, time.perf_counter() - start, error=str(err))
     except Exception as err:  # a failing run is reported, the others go on
         where = traceback.extract_tb(err.__traceback__)[-1]
