@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 TRACKING_KEYS = ("max_abs_error_N", "rmse_N")
@@ -86,6 +86,41 @@ def metrics_table(
     return f"{text}\npaper: not comparable: {not_comparable}" if not_comparable else text
 
 
+def tracking_rows(cells: Sequence[Mapping[str, Any]]) -> list[list[Any]]:
+    """Rows of a Table 4 or 6 comparison: joint, target [N], then max |e| and RMSE [N] as paper,
+    twin and twin / paper."""
+    return [
+        [
+            r["joint"],
+            r["target_N"],
+            r["paper"]["max_abs_error_N"],
+            r["twin"]["max_abs_error_N"],
+            r["ratio"]["max_abs_error_N"],
+            r["paper"]["rmse_N"],
+            r["twin"]["rmse_N"],
+            r["ratio"]["rmse_N"],
+        ]
+        for r in cells
+    ]
+
+
+def jump_rows(cells: Sequence[Mapping[str, Any]]) -> list[list[Any]]:
+    """Rows of the jump tests: joint, controller, over- and undershoot [N], zero crossings,
+    settling and saturated time [s]."""
+    return [
+        [
+            r["joint"],
+            r["controller"],
+            r["overshoot_N"],
+            r["undershoot_N"],
+            r["zero_crossings"],
+            r["settling_s"],
+            r.get("saturated_s"),
+        ]
+        for r in cells
+    ]
+
+
 def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
     """The side-by-side text of `upes-twin reproduce`."""
     parts = []
@@ -93,19 +128,7 @@ def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
         ("table4", "Table 4: IPSMC-LESO, no load"),
         ("table6", "Table 6: IPSMC-LESO, 4 kg load"),
     ):
-        rows = [
-            [
-                r["joint"],
-                r["target_N"],
-                r["paper"]["max_abs_error_N"],
-                r["twin"]["max_abs_error_N"],
-                r["ratio"]["max_abs_error_N"],
-                r["paper"]["rmse_N"],
-                r["twin"]["rmse_N"],
-                r["ratio"]["rmse_N"],
-            ]
-            for r in report.get(key, [])
-        ]
+        rows = tracking_rows(report.get(key, []))
         parts.append(
             f"{title}\n"
             + table(
@@ -122,18 +145,7 @@ def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
                 rows,
             )
         )
-    rows = [
-        [
-            r["joint"],
-            r["controller"],
-            r["overshoot_N"],
-            r["undershoot_N"],
-            r["zero_crossings"],
-            r["settling_s"],
-            r["saturated_s"],
-        ]
-        for r in report.get("discontinuity", [])
-    ]
+    rows = jump_rows(report.get("discontinuity", []))
     parts.append(
         "Discontinuity tests (Eq. 39, Figs. 14-15; the paper reports these as figures)\n"
         + table(

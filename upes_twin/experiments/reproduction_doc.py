@@ -15,6 +15,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from upes_twin.experiments.report import jump_rows, tracking_rows
 from upes_twin.files import atomic_write
 
 #: Distributions whose versions the document lists.
@@ -94,19 +95,7 @@ def _tracking(rows: Sequence[Mapping[str, Any]]) -> list[str]:
             "RMSE twin [N]",
             "twin / paper",
         ],
-        [
-            [
-                r["joint"],
-                r["target_N"],
-                r["paper"]["max_abs_error_N"],
-                r["twin"]["max_abs_error_N"],
-                r["ratio"]["max_abs_error_N"],
-                r["paper"]["rmse_N"],
-                r["twin"]["rmse_N"],
-                r["ratio"]["rmse_N"],
-            ]
-            for r in rows
-        ],
+        tracking_rows(rows),
     )
 
 
@@ -121,18 +110,7 @@ def _jumps(rows: Sequence[Mapping[str, Any]]) -> list[str]:
             "settling [s]",
             "saturated [s]",
         ],
-        [
-            [
-                r["joint"],
-                r["controller"],
-                r["overshoot_N"],
-                r["undershoot_N"],
-                r["zero_crossings"],
-                r["settling_s"],
-                r.get("saturated_s"),
-            ]
-            for r in rows
-        ],
+        jump_rows(rows),
     )
 
 
