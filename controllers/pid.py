@@ -1,11 +1,15 @@
 """PID of Table 7 in the convention of NI LabVIEW's PID.vi (Kc, Ti and Td in minutes), or parallel.
 
 ``form = "labview"`` (default): u = Kc [e + (1/(60 Ti)) ∫ e dt - 60 Td dy/dt] with Kc [V/N],
-Ti and Td [min], trapezoidal integral, derivative on the measurement, output 0-10 V with
-integrator clamping (anti-windup). ``form = "parallel"``: u = Kp e + Ki ∫ e dt - Kd dy/dt with
-Kp [V/N], Ki [V/(N s)], Kd [V s/N]. Why the LabVIEW reading: docs/modeling.md, "The PID of
-Table 7"; NI's algorithm, the anti-windup and the measurements: docs/controllers.md, "PID
-(Table 7)".
+Ti and Td [min], trapezoidal integral, derivative on the measurement, output 0-10 V.
+``form = "parallel"``: u = Kp e + Ki ∫ e dt - Kd dy/dt with Kp [V/N], Ki [V/(N s)],
+Kd [V s/N]. Anti-windup, both forms: NI's back-calculation as described for PID.vi ("the
+accumulated error is set so that the sum of the integral and proportional action do not exceed
+the control limits", forums.ni.com, "Bug in NI PID VI?", 2017; NI's manual 371685C-01, ch. 2,
+names only "an integral sum correction algorithm that facilitates anti-windup"): after each
+update I is limited to [0 - P, 10 - P] V, D excluded (a derivative spike never charges it), then
+to 0-10 V. Why the LabVIEW reading: docs/modeling.md, "The PID of Table 7"; NI's algorithm, the
+anti-windup and the measurements: docs/controllers.md, "PID (Table 7)".
 """
 
 from __future__ import annotations
@@ -95,14 +99,21 @@ class Pid:
         up = self._kp * e
         ud = -self._kd_over_t * (y - self._y_prev)
         ui = self._ui + self._ki_half_t * (e + self._e_prev)
+        # anti-windup: P + I kept within the output range (NI PID.vi, D excluded so that a
+        # derivative spike does not charge the integral), and I itself within the range
+        if ui > VOLTAGE_MAX_V - up:
+            ui = VOLTAGE_MAX_V - up
+        elif ui < VOLTAGE_MIN_V - up:
+            ui = VOLTAGE_MIN_V - up
+        if ui > VOLTAGE_MAX_V:
+            ui = VOLTAGE_MAX_V
+        elif ui < VOLTAGE_MIN_V:
+            ui = VOLTAGE_MIN_V
         u = up + ui + ud
-        # clamp the integrator so that the output stays in range (the output is then exactly
-        # at the limit); not (u >= min) also catches NaN, which gives 0 V
+        # not (u >= min) also catches NaN, which gives 0 V
         if u > VOLTAGE_MAX_V:
-            ui -= u - VOLTAGE_MAX_V
             u = VOLTAGE_MAX_V
         elif not u >= VOLTAGE_MIN_V:
-            ui = VOLTAGE_MIN_V - up - ud
             u = VOLTAGE_MIN_V
         self._ui = ui
         self._y_prev = y

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from plant import jump, quintic, simulate
-from upes_twin_controllers.pid import Pid, labview_to_parallel
+from upes_twin_controllers.pid import TABLE7, Pid, labview_to_parallel
 
 from upes_twin.control.controller import create
 
@@ -74,7 +74,7 @@ def test_parallel_reading_tracks_far_worse(kind):
 def test_overshoots_after_jump_more_than_ipsmc_leso(kind):
     """After 260 -> 100 N the PID undershoots 100 N by far more than IPSMC-LESO (Figs. 14-15).
 
-    Measured: PID 47.6 / 53.0 N, IPSMC-LESO 15.7 / 7.6 N (shoulder / elbow)."""
+    Measured: PID 46.6 / 45.1 N, IPSMC-LESO 15.7 / 7.6 N (shoulder / elbow)."""
     pid = undershoot_after_jump(run("pid", kind, "jump"))
     ipsmc = undershoot_after_jump(run("ipsmc_leso", kind, "jump"))
     assert pid > 30.0
@@ -86,15 +86,28 @@ def saturating_reference(t: float) -> tuple[float, float, float]:
     return (3000.0, 0.0, 0.0) if t < 2.0 else (800.0, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("name", ["pid", "psmc", "adrc"])
+def parallel_table7(kind: str) -> dict:
+    """Table 7 in the LabVIEW reading converted to parallel gains: the same controller, run
+    through ``form = "parallel"`` (Table 7 read raw as parallel gains never saturates for long)."""
+    kp, ki, kd = labview_to_parallel(*TABLE7[kind])
+    return {"kc": kp, "ti": ki, "td": kd, "form": "parallel"}
+
+
+def pid_overrides(form: str, kind: str) -> dict:
+    """Overrides for the PID in ``form`` ("labview" or "parallel") for ``kind``."""
+    return parallel_table7(kind) if form == "parallel" else {}
+
+
+@pytest.mark.parametrize(
+    ("name", "form"), [("pid", "labview"), ("pid", "parallel"), ("psmc", ""), ("adrc", "")]
+)
 @pytest.mark.parametrize("kind", KINDS)
-def test_leaves_saturation_within_200ms_of_error_sign_change(name, kind):
+def test_leaves_saturation_within_200ms_of_error_sign_change(name, form, kind):
     """Anti-windup: after 2 s at 10 V the output drops below 10 V within 0.2 s of the error
-    changing sign (measured: PID, PSMC on the first sample, ADRC 70 ms shoulder). Without it the
-    PID's integral would hold Ki ∫e dt ≈ 510 V (shoulder), 410 V (elbow) and stay at 10 V for
-    seconds. (Table 7 read as parallel gains cannot be tested this way: with its tiny integral
-    the force never passes 800 N.)"""
-    ctrl = create(name, kind, DT_S)
+    changing sign (measured: PID both forms, PSMC on the first sample, ADRC 70 ms shoulder).
+    Without it the PID's integral would hold Ki ∫e dt ≈ 510 V (shoulder), 410 V (elbow) and stay
+    at 10 V for seconds."""
+    ctrl = create(name, kind, DT_S, pid_overrides(form, kind) if name == "pid" else {})
     r = simulate(ctrl, saturating_reference, 4.0)
     t, u, e = r["t"], r["u"], r["xd"] - r["y"]
     assert np.all(u[(t >= 0.5) & (t < 2.0)] == 10.0)
@@ -104,10 +117,43 @@ def test_leaves_saturation_within_200ms_of_error_sign_change(name, kind):
     assert t[k1] - t[k0] <= 0.2
     if name == "pid":
         ki = Pid.gains(ctrl.params)[1]
-        before = t < 2.0
-        assert ki * np.sum(e[before]) * DT_S > 100.0  # what a plain integrator would hold [V]
-        # P + I + D is the applied voltage at every sample: no charge beyond the limit
-        assert_allclose(np.sum(r["signals"][:, 1:], axis=1), u, atol=1e-9)
+        assert ki * np.sum(e[t < 2.0]) * DT_S > 100.0  # what a plain integrator would hold [V]
+
+
+@pytest.mark.parametrize("form", ["labview", "parallel"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_integral_stays_in_output_range(form, kind):
+    """Under 2 s of saturation at 10 V and through the 260 -> 100 N jump the integral term stays
+    within 0-10 V and P + I within 0-10 V (NI PID.vi's rule) at every sample. The former reset
+    (I = limit - P - D) took it to -26.9 V (shoulder) under saturation."""
+    for ref, duration in ((saturating_reference, 4.0), (jump(), 20.0)):
+        ctrl = create("pid", kind, DT_S, pid_overrides(form, kind))
+        sig = simulate(ctrl, ref, duration)["signals"]
+        p, i = sig[:, 1], sig[:, 2]
+        assert np.all((i >= 0.0) & (i <= 10.0))
+        in_range = (p + i >= -1e-12) & (p + i <= 10.0 + 1e-12)
+        assert np.all(in_range | (i == 0.0) | (i == 10.0))  # I at a bound only if P alone is out
+
+
+@pytest.mark.parametrize("form", ["labview", "parallel"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_derivative_spike_does_not_charge_the_integral(form, kind):
+    """One measurement sample 150 N high (a glitch) drives D far below 0 V (elbow: -18.7 V):
+    the integral term is sample for sample the one of the same PID without D (Td = 0), and stays
+    within 0-10 V. The former reset wrote -P - D into it (elbow: +20.2 V)."""
+    ys = [90.0] * 60 + [240.0] + [90.0] * 20
+    runs = []
+    for overrides in (pid_overrides(form, kind), {**pid_overrides(form, kind), "td": 0.0}):
+        ctrl = create("pid", kind, DT_S, overrides)
+        samples = []
+        for k, y in enumerate(ys):
+            u = ctrl.update(k * DT_S, y, 100.0, 0.0, 0.0)
+            samples.append((u, ctrl.signals()[2]))
+        runs.append(np.array(samples))
+    (u_pid, i_pid), (_, i_pi) = runs[0].T, runs[1].T
+    assert u_pid[60] == 0.0  # the spike saturates the output low
+    assert_allclose(i_pid, i_pi, rtol=0, atol=1e-12)
+    assert np.all((i_pid >= 0.0) & (i_pid <= 10.0))
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -149,7 +195,7 @@ def test_psmc_solves_its_inclusion(kind, h):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_psmc_default_halves_the_pid_undershoot(kind):
-    """H = 0.5 s: undershoot after the jump 24 / 12 N vs the PID's 48 / 53 N (shoulder / elbow)."""
+    """H = 0.5 s: undershoot after the jump 24 / 12 N vs the PID's 47 / 45 N (shoulder / elbow)."""
     assert undershoot_after_jump(run("psmc", kind, "jump")) < 0.6 * undershoot_after_jump(
         run("pid", kind, "jump")
     )
