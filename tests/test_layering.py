@@ -7,7 +7,7 @@ Rule (a module may import the modules of its own layer and of the layers listed 
   MuJoCo model is fitted to the wearer's anthropometry); the wearer imports no other layer;
 - ``control`` may import plant and wearer (e.g. the regulator's voltage range);
 - ``sim`` may import plant, wearer and control;
-- ``viewer`` may import sim and below; ``experiments`` (many runs: batches, the paper's
+- ``viewer`` may import sim and below; ``envs`` (the learning environments) too; ``experiments`` (many runs: batches, the paper's
   experiments, the bench) may import viewer, sim and below;
 - ``cli`` may import anything;
 - shared basics, importable by every layer: ``errors``, ``joints``, ``files``, ``plugins``,
@@ -36,6 +36,7 @@ ALLOWED = {
     "sim": {"sim", "control", "plant", "wearer"},
     "experiments": {"experiments", "viewer", "sim", "control", "plant", "wearer"},
     "viewer": {"viewer", "sim", "control", "plant", "wearer"},
+    "envs": {"envs", "sim", "control", "plant", "wearer"},
     "cli": {"cli", "experiments", "viewer", "sim", "control", "plant", "wearer"},
 }
 PARAMS_FORBIDDEN = {

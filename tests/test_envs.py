@@ -1,0 +1,206 @@
+"""The learning environments: Gymnasium's and dm_env's own suites, seeds, episode ends, the
+reproduction of a scenario run, bad arguments."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import unittest
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+dm_env = pytest.importorskip("dm_env")
+from dm_env import test_utils  # noqa: E402
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from upes_twin import load_scenario, run  # noqa: E402
+from upes_twin.envs import ENV_ID, make_dm_env  # noqa: E402
+from upes_twin.envs.core import FIELDS  # noqa: E402
+from upes_twin.envs.gym import ForceTrackingEnv  # noqa: E402
+from upes_twin.errors import ConfigError  # noqa: E402
+
+SCN = "noload_elbow_260"
+SHORT = 0.5  # [s]: 100 steps
+
+
+@pytest.mark.parametrize("options", [{}, {"residual_of": "ipsmc_leso"}])
+def test_gymnasium_check_env_passes(options):
+    env = ForceTrackingEnv(SCN, duration_s=SHORT, **options)
+    check_env(env, skip_render_check=True)
+    assert env.action_space.shape == (1,) and env.action_space.dtype == np.float32
+    assert env.observation_space.shape == (len(FIELDS),)
+    if options:
+        assert env.action_space.low[0] == -2.0 and env.action_space.high[0] == 2.0
+    else:
+        assert env.action_space.low[0] == 0.0 and env.action_space.high[0] == 10.0
+
+
+class DmEnvSuite(test_utils.EnvironmentTestMixin, unittest.TestCase):
+    """dm_env's own checks; the action sequence runs past the end of a 10-step episode."""
+
+    def make_object_under_test(self):
+        return make_dm_env(SCN, seed=3, duration_s=0.05)
+
+    def make_action_sequence(self):
+        for _ in range(25):
+            yield self.make_action()
+
+
+def test_dm_env_specs_and_episode_end_at_duration():
+    env = make_dm_env(SCN, seed=1, duration_s=SHORT, residual_of="ipsmc_leso")
+    spec = env.action_spec()
+    assert isinstance(spec, dm_env.specs.BoundedArray) and spec.shape == (1,)
+    assert list(env.observation_spec()) == list(FIELDS)
+    ts = env.reset()
+    assert ts.first()
+    steps = 0
+    while not ts.last():
+        ts = env.step(np.zeros(1, np.float32))
+        steps += 1
+    assert steps == round(SHORT / 0.005)
+    assert ts.discount == 1.0  # truncated, not terminated
+    assert env.step(np.zeros(1, np.float32)).first()
+
+
+def test_gym_truncates_at_duration_over_dt_steps():
+    env = gymnasium.make(ENV_ID, scenario=SCN, duration_s=SHORT)
+    env.reset(seed=0)
+    action = np.full(1, 2.0, np.float32)
+    for k in range(1, 101):
+        _, _, terminated, truncated, _ = env.step(action)
+        assert not terminated and truncated == (k == 100)
+
+
+def _rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out, rewards = [obs], []
+    for a in actions:
+        obs, r, _, _, _ = env.step(a)
+        out.append(obs)
+        rewards.append(r)
+    return np.array(out), np.array(rewards)
+
+
+def test_same_seed_same_actions_same_episode_and_finite_under_random_actions():
+    env = ForceTrackingEnv("load4kg_shoulder_260", duration_s=2.0)
+    actions = np.random.default_rng(0).uniform(0, 10, (400, 1)).astype(np.float32)
+    a_obs, a_rew = _rollout(env, 5, actions)
+    b_obs, b_rew = _rollout(env, 5, actions)
+    c_obs, _ = _rollout(env, 6, actions)
+    np.testing.assert_array_equal(a_obs, b_obs)
+    np.testing.assert_array_equal(a_rew, b_rew)
+    assert np.all(np.isfinite(a_obs)) and np.all(np.isfinite(a_rew))
+    assert not np.array_equal(a_obs[:, 0], c_obs[:, 0])  # another seed: other sensor noise
+    assert a_obs[:, 0].max() > 100.0  # the random voltages did drive the PMA [N]
+
+
+def test_dm_and_gym_give_the_same_observations_and_rewards():
+    actions = np.random.default_rng(1).uniform(-2, 2, (60, 1)).astype(np.float32)
+    g_obs, g_rew = _rollout(ForceTrackingEnv(SCN, duration_s=SHORT, residual_of="pid"), 4, actions)
+    dm = make_dm_env(SCN, seed=4, duration_s=SHORT, residual_of="pid")
+    ts = dm.reset()
+    d_obs, d_rew = [np.concatenate(list(ts.observation.values()))], []
+    for a in actions:
+        ts = dm.step(a)
+        d_obs.append(np.concatenate(list(ts.observation.values())))
+        d_rew.append(ts.reward)
+    np.testing.assert_array_equal(g_obs, np.array(d_obs))
+    np.testing.assert_array_equal(g_rew, np.array(d_rew))
+
+
+def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit():
+    """Action = IPSMC-LESO's own output: the measured force of every sample is run()'s, in
+    float64, and the episode has run()'s samples."""
+    scn, where = load_scenario(SCN)
+    expected = run(scn, where).series("measured_force_N")[:, 1]
+    env = ForceTrackingEnv(SCN, residual_of="ipsmc_leso")
+    for _ in range(2):  # a reused twin reproduces it too
+        env.reset(seed=scn.seed)
+        twin, got, done = env.core.twin, [env.core.twin.measured[1]], False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
+            got.append(twin.measured[1])
+            done = terminated or truncated
+        assert len(got) == expected.size == 4001
+        np.testing.assert_array_equal(np.array(got), expected)
+
+
+def test_reward_is_minus_normalised_squared_error_and_rate_penalty():
+    env = ForceTrackingEnv(SCN, duration_s=SHORT, error_weight=2.0, rate_weight=0.5)
+    obs, _ = env.reset(seed=0)
+    obs, r, *_ = env.step(np.full(1, 4.0, np.float32))
+    e = (obs[1] - obs[0]) / 260.0  # target of the scenario [N]
+    assert r == pytest.approx(-(2.0 * e**2 + 0.5 * (4.0 / 10.0) ** 2), rel=1e-6)
+    assert obs[5] == 4.0  # previous action [V]
+
+
+def test_load_cell_saturation_terminates_with_the_penalty():
+    """A 300 N load cell (range +-300 N) saturates under 10 V on the shoulder (~945 N)."""
+    env = ForceTrackingEnv(
+        "noload_shoulder_260", duration_s=2.0, overrides={"load_cell.rated_capacity_n": 300.0}
+    )
+    env.reset(seed=0)
+    k, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        obs, r, terminated, truncated, _ = env.step(np.full(1, 10.0, np.float32))
+        k += 1
+    assert terminated and not truncated and obs[0] >= 299.0
+    assert r < -(400 - k) * 0.99  # one unit of penalty per step left
+
+
+def test_domain_randomisation_draws_from_the_seed_within_the_range():
+    key = "regulator.omega_n_rad_s"
+    env = ForceTrackingEnv(SCN, duration_s=SHORT, randomize={key: (3.0, 4.0)})
+    _, info_a = env.reset(seed=7)
+    wn_a = env.core.twin.params.regulator.omega_n_rad_s
+    _, info_b = env.reset(seed=7)
+    _, info_c = env.reset(seed=8)
+    assert 3.0 <= wn_a <= 4.0 and info_a["randomized"] == {key: wn_a}
+    assert info_b["randomized"] == info_a["randomized"] != info_c["randomized"]
+
+
+def test_true_force_only_in_info_when_asked():
+    env = ForceTrackingEnv(SCN, duration_s=SHORT, true_force_info=True)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.full(1, 5.0, np.float32))
+    assert info["cable_tension_N"].shape == (1,) and info["cable_tension_N"][0] > 0.0
+    assert "cable_tension_N" not in ForceTrackingEnv(SCN, duration_s=SHORT).reset(seed=0)[1]
+
+
+@pytest.mark.parametrize(
+    ("options", "named"),
+    [
+        ({"scenario": "nope"}, "scenario:"),
+        ({"residual_of": "nope"}, "residual_of:"),
+        ({"residual_of": "pid", "residual_range_v": -1.0}, "residual_range_v:"),
+        ({"rate_weight": float("nan")}, "rate_weight:"),
+        ({"duration_s": 0.001}, "duration_s:"),
+        ({"randomize": {"regulator.nope": (1, 2)}}, "randomize"),
+        ({"randomize": {"regulator.zeta": (2.0, 1.0)}}, "randomize"),
+        ({"overrides": {"nope.x": 1}}, "overrides:"),
+        ({"wearer": "nobody"}, "wearer"),
+        ({"seed": -1}, "seed:"),
+    ],
+)
+def test_bad_arguments_raise_one_line_config_error_naming_them(options, named):
+    with pytest.raises(ConfigError) as err:
+        ForceTrackingEnv(**{"scenario": SCN, **options})
+    assert str(err.value).startswith(named) and "\n" not in str(err.value)
+
+
+def test_make_needs_no_prior_import_and_make_vec_steps_both():
+    code = (
+        "import gymnasium, numpy as np\n"
+        "env = gymnasium.make('upes_twin.envs:upes_twin/ForceTracking-v0',"
+        " scenario='noload_elbow_260', duration_s=0.1)\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "vec = gymnasium.make_vec('upes_twin/ForceTracking-v0', num_envs=2,"
+        " vectorization_mode='sync', scenario='noload_elbow_260', duration_s=0.1)\n"
+        "o, _ = vec.reset(seed=[1, 2])\n"
+        "o, r, *_ = vec.step(np.full((2, 1), 3.0, np.float32))\n"
+        "print(obs.shape, o.shape, r.shape)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[0] == "(6,) (2, 6) (2,)"
