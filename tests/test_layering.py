@@ -7,8 +7,8 @@ Rule (a module may import the modules of its own layer and of the layers listed 
   MuJoCo model is fitted to the wearer's anthropometry); the wearer imports no other layer;
 - ``control`` may import plant and wearer (e.g. the regulator's voltage range);
 - ``sim`` may import plant, wearer and control;
-- ``viewer`` may import sim and below; ``envs`` (the learning environments) too; ``experiments`` (many runs: batches, the paper's
-  experiments, the bench) may import viewer, sim and below;
+- ``viewer`` may import sim and below; ``envs`` (the learning environments) too; ``experiments``
+  (many runs: batches, the paper's experiments, the bench) may import viewer, sim and below;
 - ``cli`` may import anything;
 - shared basics, importable by every layer: ``errors``, ``joints``, ``files``, ``plugins``,
   ``resources``, ``units``, ``quintic`` (pure polynomial arithmetic), ``params`` and the package
