@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import unittest
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,3 +205,22 @@ def test_make_needs_no_prior_import_and_make_vec_steps_both():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split("\n")[0] == "(6,) (2, 6) (2,)"
+
+
+def test_cmaes_example_runs_with_a_tiny_budget(tmp_path):
+    """The example's full pipeline: training, the learned policy and IPSMC-LESO's metrics."""
+    script = Path(__file__).parents[1] / "scenarios" / "train_cmaes.py"
+    args = ["--generations", "2", "--popsize", "3", "--duration", "0.2"]
+    out = subprocess.run(
+        [sys.executable, str(script), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tmp_path,
+    ).stdout
+    assert out.count("generation ") == 2
+    base = next(line for line in out.splitlines() if line.startswith("ipsmc_leso")).split()
+    expected = run(*load_scenario(SCN)).metrics["left_elbow"]
+    assert float(base[1]) == pytest.approx(expected["max_abs_error_N"], abs=0.005)  # [N]
+    assert float(base[2]) == pytest.approx(expected["rmse_N"], abs=0.005)  # [N]
+    assert "learned pi" in out

@@ -226,7 +226,9 @@ class TrackingCore:
         self._desired32 = desired.astype(np.float32)
         self._ref = [desired[:, 0, i].tolist() for i in range(self.n)]
         target = np.abs(full[:, 0, :]).max(axis=0)
-        self._inv_target = (1.0 / np.maximum(target, twin.load_cell.lsb_n)).tolist()
+        #: The targets that normalise the error [N] (n,): largest |desired force| per joint.
+        self.target_n = np.maximum(target, twin.load_cell.lsb_n)
+        self._inv_target = (1.0 / self.target_n).tolist()
         self._force_lo, self._force_hi = twin.load_cell.range_n
         self._drives: list[tuple[int, str, Callable[..., float], list, list, list]] = []
         if self.residual_of is not None:

@@ -35,10 +35,10 @@ class ForceTrackingEnv(gymnasium.Env):
         self._flat = core.obs.reshape(-1)  # a view of the core's buffer
 
     def _info(self) -> dict[str, Any]:
-        info: dict[str, Any] = {"t_s": self.core.k * self.core.dt}
+        # Empty unless asked: every key costs a vector env an array update per step.
         if self.core.true_force_info:
-            info["cable_tension_N"] = self.core.true_force()
-        return info
+            return {"cable_tension_N": self.core.true_force()}
+        return {}
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
