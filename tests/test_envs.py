@@ -111,20 +111,27 @@ def test_dm_and_gym_give_the_same_observations_and_rewards():
     np.testing.assert_array_equal(g_rew, np.array(d_rew))
 
 
-def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit():
-    """Action = IPSMC-LESO's own output: the measured force of every sample is run()'s, in
-    float64, and the episode has run()'s samples."""
-    scn, where = load_scenario(SCN)
-    expected = run(scn, where).series("measured_force_N")[:, 1]
-    env = ForceTrackingEnv(SCN, residual_of="ipsmc_leso")
-    for _ in range(2):  # a reused twin reproduces it too
+@pytest.mark.parametrize(
+    ("name", "episodes"), [(SCN, 2), ("bilateral_260", 1), ("assist_modes_scripted", 1)]
+)
+def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit(name, episodes):
+    """Action = the scenario's controller's own output: the measured force of every sample is
+    run()'s, in float64, with run()'s number of samples; also on four joints at once, and with
+    assist modes and a torque disturbance; a reused twin (second episode) reproduces it too."""
+    scn, where = load_scenario(name)
+    env = ForceTrackingEnv(name, residual_of=scn.controller)
+    cols = list(env.core.columns)
+    expected = run(scn, where).series("measured_force_N")[:, cols]
+    zero = np.zeros(len(cols), np.float32)
+    for _ in range(episodes):
         env.reset(seed=scn.seed)
-        twin, got, done = env.core.twin, [env.core.twin.measured[1]], False
+        sample, done = env.core.twin.sample, False
+        got = [sample[0, cols]]
         while not done:
-            _, _, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
-            got.append(twin.measured[1])
+            _, _, terminated, truncated, _ = env.step(zero)
+            got.append(sample[0, cols])
             done = terminated or truncated
-        assert len(got) == expected.size == 4001
+        assert len(got) == expected.shape[0] == round(scn.duration_s / 0.005) + 1
         np.testing.assert_array_equal(np.array(got), expected)
 
 
