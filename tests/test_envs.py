@@ -111,13 +111,31 @@ def test_dm_and_gym_give_the_same_observations_and_rewards():
     np.testing.assert_array_equal(g_rew, np.array(d_rew))
 
 
+BUMPED = """name = "bumped"
+duration_s = 3.0
+seed = 2
+[[joint]]
+name = "left_elbow"
+trajectory = [{kind = "quintic", t0 = 0.0, tf = 2.0, to = 80.0}]
+[[disturbance]]
+joint = "left_elbow"
+t0 = 2.5
+duration_s = 0.2
+torque_Nm = -10.0
+"""
+
+
 @pytest.mark.parametrize(
-    ("name", "episodes"), [(SCN, 2), ("bilateral_260", 1), ("assist_modes_scripted", 1)]
+    ("name", "episodes"),
+    [(SCN, 2), ("bilateral_260", 1), ("assist_modes_scripted", 1), ("bumped", 1)],
 )
-def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit(name, episodes):
+def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit(name, episodes, tmp_path):
     """Action = the scenario's controller's own output: the measured force of every sample is
-    run()'s, in float64, with run()'s number of samples; also on four joints at once, and with
-    assist modes and a torque disturbance; a reused twin (second episode) reproduces it too."""
+    run()'s, in float64, with run()'s number of samples; also on four joints at once, with
+    assist modes, and with a torque disturbance; a reused twin (second episode) too."""
+    if name == "bumped":
+        name = str(tmp_path / "bumped.toml")
+        Path(name).write_text(BUMPED)
     scn, where = load_scenario(name)
     env = ForceTrackingEnv(name, residual_of=scn.controller)
     cols = list(env.core.columns)
