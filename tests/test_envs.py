@@ -249,3 +249,23 @@ def test_cmaes_example_runs_with_a_tiny_budget(tmp_path):
     assert float(base[1]) == pytest.approx(expected["max_abs_error_N"], abs=0.005)  # [N]
     assert float(base[2]) == pytest.approx(expected["rmse_N"], abs=0.005)  # [N]
     assert "learned pi" in out
+
+
+def test_native_vector_env_matches_sync_vector_env_across_autoreset():
+    """make_vec's default for this id (the vector entry point) steps the same episodes as
+    SyncVectorEnv, through the end of an episode and the next-step reset."""
+    options = {"scenario": SCN, "duration_s": 0.05, "residual_of": "pid"}
+    native = gymnasium.make_vec(ENV_ID, num_envs=2, **options)
+    sync = gymnasium.make_vec(ENV_ID, num_envs=2, vectorization_mode="sync", **options)
+    assert type(native.unwrapped).__name__ == "ForceTrackingVectorEnv"
+    actions = np.random.default_rng(2).uniform(-2, 2, (25, 2, 1)).astype(np.float32)
+    a_obs, _ = native.reset(seed=[3, 4])
+    b_obs, _ = sync.reset(seed=[3, 4])
+    np.testing.assert_array_equal(a_obs, b_obs)
+    ends = 0
+    for a in actions:
+        got, want = native.step(a), sync.step(a)
+        for x, y in zip(got[:4], want[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        ends += int(got[3].sum())
+    assert ends == 4  # 10-step episodes: both sub-environments truncated at steps 10 and 21

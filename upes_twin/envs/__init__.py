@@ -38,7 +38,11 @@ def register() -> None:
     import gymnasium
 
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="upes_twin.envs.gym:ForceTrackingEnv")
+        gymnasium.register(
+            id=ENV_ID,
+            entry_point="upes_twin.envs.gym:ForceTrackingEnv",
+            vector_entry_point="upes_twin.envs.gym:ForceTrackingVectorEnv",
+        )
 
 
 try:  # importing the package registers the env, which is what "module:id" in make relies on

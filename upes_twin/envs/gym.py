@@ -13,8 +13,10 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector.utils import batch_space
 
 from upes_twin.envs.core import FIELDS, TrackingCore
+from upes_twin.errors import ConfigError
 
 
 class ForceTrackingEnv(gymnasium.Env):
@@ -56,3 +58,64 @@ class ForceTrackingEnv(gymnasium.Env):
         """One control sample (5 ms) with the action held."""
         reward, terminated, truncated = self.core.step(action)
         return self._flat.copy(), reward, terminated, truncated, self._info()
+
+
+class ForceTrackingVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` episodes stepped one after the other in this process, without a wrapper per
+    sub-environment: ``gymnasium.make_vec(id, num_envs)`` builds it (mode "vector_entry_point",
+    the default for this id). Same observations, rewards and seeds as :class:`ForceTrackingEnv`
+    under ``SyncVectorEnv`` (next-step autoreset: the step after an episode's end resets that
+    sub-environment, with reward 0); keyword arguments as :class:`TrackingCore`.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self, num_envs: int = 1, scenario: str = "noload_elbow_260", **options: Any
+    ) -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ConfigError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
+        one = ForceTrackingEnv(scenario, **options)
+        self.cores = [one.core] + [TrackingCore(scenario, **options) for _ in range(num_envs - 1)]
+        self.num_envs = num_envs
+        self.single_action_space = one.action_space
+        self.single_observation_space = one.observation_space
+        self.action_space = batch_space(one.action_space, num_envs)
+        self.observation_space = batch_space(one.observation_space, num_envs)
+        self._obs = np.zeros(self.observation_space.shape, np.float32)
+        self._rewards = np.zeros(num_envs)
+        self._terminated = np.zeros(num_envs, bool)
+        self._truncated = np.zeros(num_envs, bool)
+        self._autoreset = np.zeros(num_envs, bool)
+        self._flats = [c.obs.reshape(-1) for c in self.cores]
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start every episode; an int seed gives sub-environment i the seed + i (as
+        SyncVectorEnv), a list one seed each."""
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
+        seeds = seeds if seeds is not None else [None] * self.num_envs
+        if len(seeds) != self.num_envs:
+            raise ConfigError(f"seed: expected {self.num_envs} seeds, got {len(seeds)}")
+        for i, (core, s) in enumerate(zip(self.cores, seeds, strict=True)):
+            core.reset(s)
+            self._obs[i] = self._flats[i]
+        self._autoreset[:] = False
+        return self._obs.copy(), {}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One control sample (5 ms) of every sub-environment, actions (num_envs, n)."""
+        rewards, terminated, truncated = self._rewards, self._terminated, self._truncated
+        for i, core in enumerate(self.cores):
+            if self._autoreset[i]:
+                core.reset()
+                rewards[i], terminated[i], truncated[i] = 0.0, False, False
+            else:
+                rewards[i], terminated[i], truncated[i] = core.step(actions[i])
+            self._obs[i] = self._flats[i]
+        np.logical_or(terminated, truncated, out=self._autoreset)
+        return self._obs.copy(), rewards.copy(), terminated.copy(), truncated.copy(), {}
