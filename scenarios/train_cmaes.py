@@ -10,7 +10,7 @@ u = 10 V * theta . f (feedforward, PI and rate feedforward, learned from theta =
 itself). CMA-ES (Hansen's (mu/mu_w, lambda) update, rank-one and rank-mu) maximises the
 environment's return; all candidates of a generation share that generation's seed. The learned
 policy's max |e| and RMSE on the scenario's seed are compared with IPSMC-LESO's (upes_twin.run).
-About 30 s with the defaults; the plot needs matplotlib (the optional extra [plot]).
+About 40 s with the defaults; the plot needs matplotlib (the optional extra [plot]).
 """
 
 from __future__ import annotations

@@ -26,8 +26,9 @@ force| of joint i in the episode [N]) and du_i the change of joint i's voltage a
 ``terminated`` when a measured force reaches the end of the load cell's range (the ADC saturates:
 about +-980 N with the MLT-100 chain, paper Table 2); the step's reward then also carries
 ``-termination_penalty`` per step left, so that ending early never pays. ``truncated`` at the
-scenario's duration. No Python allocation is made per step besides the floats and the voltage
-list the twin reads; observations are written into the preallocated :attr:`TrackingCore.obs`.
+scenario's duration. Per step nothing is logged or checked twice and nothing is allocated but
+floats and the action's list of floats; the observation is written into the preallocated
+:attr:`TrackingCore.obs`.
 """
 
 from __future__ import annotations
