@@ -26,6 +26,9 @@ SCN = "noload_elbow_260"
 SHORT = 0.5  # [s]: 100 steps
 
 
+# Expected, documented: physical units, so the action box is not [-1, 1] and rows are unbounded.
+@pytest.mark.filterwarnings("ignore:.*symmetric and normalized:UserWarning")
+@pytest.mark.filterwarnings("ignore:.*space (minimum|maximum) value is:UserWarning")
 @pytest.mark.parametrize("options", [{}, {"residual_of": "ipsmc_leso"}])
 def test_gymnasium_check_env_passes(options):
     env = ForceTrackingEnv(SCN, duration_s=SHORT, **options)
@@ -208,6 +211,7 @@ def test_true_force_only_in_info_when_asked():
         ({"overrides": {"nope.x": 1}}, "overrides:"),
         ({"wearer": "nobody"}, "wearer"),
         ({"seed": -1}, "seed:"),
+        ({"residual": "pid"}, "residual:"),
     ],
 )
 def test_bad_arguments_raise_one_line_config_error_naming_them(options, named):

@@ -33,6 +33,7 @@ floats and the action's list of floats; the observation is written into the prea
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -322,3 +323,15 @@ class TrackingCore:
     def true_force(self) -> np.ndarray:
         """True cable tension [N] of the driven joints after the latest step (a new array)."""
         return self.twin.sample[_TENSION, list(self.columns)]
+
+
+#: The keyword arguments of :class:`TrackingCore` (besides the scenario).
+OPTIONS = tuple(inspect.signature(TrackingCore).parameters)[1:]
+
+
+def make_core(scenario: str | Path, options: Mapping[str, Any]) -> TrackingCore:
+    """A :class:`TrackingCore`; an unknown keyword is a ConfigError naming it, not a TypeError."""
+    for name in options:
+        if name not in OPTIONS:
+            raise ConfigError(f"{name}: unknown argument; allowed: scenario, {', '.join(OPTIONS)}")
+    return TrackingCore(scenario, **options)

@@ -16,14 +16,14 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from upes_twin.envs.core import FIELDS, TrackingCore
+from upes_twin.envs.core import FIELDS, make_core
 
 
 class ForceTrackingDmEnv(dm_env.Environment):
     """Cable-force tracking on the UPES twin; keyword arguments as :class:`TrackingCore`."""
 
     def __init__(self, scenario: str = "noload_elbow_260", **options: Any) -> None:
-        self.core = TrackingCore(scenario, **options)
+        self.core = make_core(scenario, options)
         self._need_reset = True
 
     def _observation(self) -> OrderedDict[str, np.ndarray]:

@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector.utils import batch_space
 
-from upes_twin.envs.core import FIELDS, TrackingCore
+from upes_twin.envs.core import FIELDS, make_core
 from upes_twin.errors import ConfigError
 
 
@@ -25,7 +25,7 @@ class ForceTrackingEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, scenario: str = "noload_elbow_260", **options: Any) -> None:
-        self.core = core = TrackingCore(scenario, **options)
+        self.core = core = make_core(scenario, options)
         n = core.n
         self.action_space = spaces.Box(core.action_low, core.action_high, (n,), np.float32)
         force_lo, force_hi = core.twin.load_cell.range_n
@@ -76,7 +76,7 @@ class ForceTrackingVectorEnv(gymnasium.vector.VectorEnv):
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ConfigError(f"num_envs: expected a whole number >= 1, got {num_envs!r}")
         one = ForceTrackingEnv(scenario, **options)
-        self.cores = [one.core] + [TrackingCore(scenario, **options) for _ in range(num_envs - 1)]
+        self.cores = [one.core] + [make_core(scenario, options) for _ in range(num_envs - 1)]
         self.num_envs = num_envs
         self.single_action_space = one.action_space
         self.single_observation_space = one.observation_space
