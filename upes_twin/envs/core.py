@@ -48,7 +48,7 @@ from upes_twin.params import TwinParams, with_overrides
 from upes_twin.plant.regulator import VOLTAGE_MAX_V, VOLTAGE_MIN_V
 from upes_twin.plant.twin import OBSERVATION, Twin
 from upes_twin.sim.scenario import Scenario, load_scenario, scenario_params
-from upes_twin.sim.simulation import _disturbances, assist_mode_reference
+from upes_twin.sim.simulation import assist_mode_reference, disturbance_calls
 from upes_twin.sim.trajectories import evaluate
 
 #: Rows of the observation, one column per driven joint.
@@ -250,7 +250,7 @@ class TrackingCore:
                     )
                 )
         events: dict[int, list[Callable[[], None]]] = {}
-        for k, fn in _disturbances(scn, twin, n_samples - 1):
+        for k, fn in disturbance_calls(scn, twin, n_samples - 1):
             events.setdefault(k, []).append(fn)
         self._events = events
         self._times = self.t.tolist()

@@ -60,7 +60,7 @@ def _add_torque(applied: np.ndarray, dof: int, dtau: float) -> None:
     applied[dof] += dtau
 
 
-def _disturbances(scn: Scenario, twin: Twin, n: int) -> list[tuple[int, Callable[[], None]]]:
+def disturbance_calls(scn: Scenario, twin: Twin, n: int) -> list[tuple[int, Callable[[], None]]]:
     """The scenario's torque steps as the loop's scheduled calls: (sample, change), in order."""
     events = []
     for dist in scn.disturbance:
@@ -162,7 +162,7 @@ def run(
         chunk = max(1, round(chunk_s / dt)) if chunk_s else n
         at += [(k1, partial(on_chunk, result, k1 - chunk, k1)) for k1 in range(chunk, n, chunk)]
         at.append((n, partial(on_chunk, result, (n - 1) // chunk * chunk, n)))
-    loop.run(at=at + _disturbances(scn, twin, n))
+    loop.run(at=at + disturbance_calls(scn, twin, n))
     result.metrics = compute_metrics(result)
     return result
 
