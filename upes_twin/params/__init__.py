@@ -22,6 +22,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from upes_twin.control.modes import ModeParams
+from upes_twin.control.safety import SafetyParams
 from upes_twin.errors import ConfigError, format_validation_error
 from upes_twin.params.assist import AssistParams
 from upes_twin.plant.load import LOADS, Load
@@ -70,7 +71,7 @@ class SimulationParams(BaseModel):
 
 class TwinParams(BaseModel):
     """Everything that defines a run: device, drive train, sensors, wearer, load, air supply,
-    assist modes and the muscle-effort experiment."""
+    assist modes, the muscle-effort experiment and the safety supervisor."""
 
     model_config = _STRICT
     simulation: SimulationParams = SimulationParams()
@@ -86,6 +87,7 @@ class TwinParams(BaseModel):
     supply: SupplyParams = SupplyParams()
     modes: ModeParams = ModeParams()
     assist: AssistParams = AssistParams()
+    safety: SafetyParams = SafetyParams()
 
     @field_validator("wearer", mode="before")
     @classmethod

@@ -176,6 +176,12 @@ class Regulator:
         """Supply pressure of each regulator [bar, gauge] (a copy)."""
         return self._supply_pa / PA_PER_BAR
 
+    @property
+    def supply_pa(self) -> FArray:
+        """Supply pressure of each regulator [Pa, gauge] (n,), live: the array that
+        :meth:`set_supply_bar` changes in place (read it, do not write it)."""
+        return self._supply_pa
+
     def set_supply_bar(self, p_bar: float, joint: int | str | None = None) -> None:
         """Set the supply pressure [bar, gauge] of one joint (index or name) or of all (None)."""
         if not (math.isfinite(p_bar) and p_bar > 0):

@@ -8,9 +8,12 @@ Per control sample k (time t_k = k dt):
 3. each driven joint's controller turns the measured force [N] and the reference
    (force [N], rate [N/s], acceleration [N/s^2]) into a voltage [V]; its signals go into
    ``signals[joint][k]`` (when recorded); the voltages into ``voltage[k]``;
-4. the per-sample hooks ``each_sample(k)`` (e.g. the wearer's torque);
-5. the twin steps with the voltages held (not after the last sample), then the air supply books
-   the new state and returns the regulators' supply pressure [bar] (``supply``).
+4. the safety supervisor (if given) checks sample k and replaces the set-points of the joints
+   in protective stop (:mod:`upes_twin.control.safety`, one compiled call);
+5. the per-sample hooks ``each_sample(k)`` (e.g. the wearer's torque);
+6. the twin steps with the voltages held (not after the last sample), then the air supply books
+   the new state and returns the regulators' supply pressure [bar] (``supply``), then the
+   ``after_step`` hooks change the new sample (injected sensor and link faults).
 
 The reference is computed before the run, sample by sample as the device would (the intent
 sources and the mode manager do not depend on the plant). Nothing is allocated, logged or
@@ -27,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from upes_twin.control.safety import supervise
 from upes_twin.errors import ControllerFailure
 from upes_twin.joints import JOINTS
 from upes_twin.plant.twin import OBSERVATION, Twin
@@ -35,6 +39,7 @@ if TYPE_CHECKING:
     from upes_twin.control.controller import Controller
     from upes_twin.control.intent import IntentSource
     from upes_twin.control.modes import ModeManager
+    from upes_twin.control.safety import Supervisor
 
 _CONTRACTION = OBSERVATION.index("contraction")
 
@@ -108,11 +113,15 @@ class ClosedLoop:
         each_sample: Iterable[Callable[[int], object]] = (),
         supply: SupplyHook | None = None,
         at: Iterable[tuple[int, Callable[[], object]]] = (),
+        supervisor: Supervisor | None = None,
+        after_step: Iterable[Callable[[], object]] = (),
     ) -> None:
         """Run every sample once (module docstring for the order within a sample).
 
         ``each_sample``: called with k after the controllers of sample k. ``supply``: called
-        before the first sample and after each step (see SupplyHook).
+        before the first sample and after each step (see SupplyHook). ``supervisor``: checks
+        each sample and may replace its voltages. ``after_step``: called after each step and
+        the supply, before the new sample is read.
         ``at``: (k, fn) pairs, fn() called before sample k (k = samples: after the last one),
         in the given order within a sample.
         """
@@ -151,9 +160,11 @@ class ClosedLoop:
             eps = twin.sample[_CONTRACTION]
             set_supply(supply(chamber_pa, eps))
             after = (lambda: set_supply(supply(chamber_pa, eps)),)
+        after += tuple(after_step)
         obs, voltage, sample, times = self.observation, self.voltage, twin.sample, self.t.tolist()
         step = twin.step
         u = [0.0] * len(JOINTS)
+        check = supervisor.bind(obs, voltage, twin.regulator.supply_pa) if supervisor else None
         for k0, k1 in zip(bounds, bounds[1:], strict=False):
             for fn in calls.get(k0, ()):
                 fn()
@@ -170,6 +181,8 @@ class ClosedLoop:
                 except Exception as err:
                     raise ControllerFailure(names[j], JOINTS[j], tk, err) from err
                 voltage[k] = u
+                if check is not None and supervise(k, *check):
+                    u[:] = voltage[k].tolist()
                 for hook in hooks:
                     hook(k)
                 step(u)

@@ -23,6 +23,11 @@ load, the duration, the seed, optional disturbances, parameter overrides and swe
     [sweep]                          # optional, for `upes-twin batch`: one run per combination
     "load.mass_kg" = [0.0, 2.0, 4.0]
 
+    [[faults]]                       # optional, a fault of the plant or the sensor chain
+    kind = "load_cell_dropout"       # kinds and their fields: upes_twin.sim.faults
+    joint = "left_shoulder"
+    start_s = 5.0
+
 Joints not listed are not driven: their regulators get 0 V. Instead of trajectories the driven
 joints may follow assist modes switched by an intent source::
 
@@ -46,6 +51,7 @@ from upes_twin.errors import ConfigError, format_validation_error
 from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams, load_params, merge_params, read_toml, with_overrides
 from upes_twin.resources import scenario_dir
+from upes_twin.sim.faults import Fault
 from upes_twin.sim.trajectories import Segment
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -116,6 +122,9 @@ class Scenario(BaseModel):
     params: str | None = Field(None, description="parameter file, relative to the scenario")
     joint: list[JointSpec] = Field(min_length=1, description="the driven joints")
     disturbance: list[TorqueDisturbance] = Field(default_factory=list)
+    faults: list[Fault] = Field(
+        default_factory=list, description="faults injected into the plant and the sensor chain"
+    )
     assist_modes: AssistModes | None = Field(
         None, description="the driven joints follow assist modes switched by intent"
     )
@@ -135,6 +144,10 @@ class Scenario(BaseModel):
                     f"joint {spec.name!r}: give a trajectory, or [assist_modes], "
                     "not both or neither"
                 )
+        driven = set(names)
+        for fault in self.faults:
+            if fault.joint not in driven:
+                raise ValueError(f"faults: joint {fault.joint!r} is not driven")
         for key, values in self.sweep.items():
             if not values:
                 raise ValueError(f"sweep {key!r} has no values")

@@ -14,11 +14,13 @@ from pydantic import ValidationError
 
 from upes_twin.control import controller as registry
 from upes_twin.control.modes import ModeManager, ModeParams
+from upes_twin.control.safety import Supervisor
 from upes_twin.errors import ConfigError, format_validation_error
 from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams
 from upes_twin.plant.twin import OBSERVATION, Twin
 from upes_twin.sim import metrics
+from upes_twin.sim.faults import FaultInjector
 from upes_twin.sim.loop import ClosedLoop, Drive, mode_reference
 from upes_twin.sim.scenario import Scenario, scenario_params
 from upes_twin.sim.trajectories import evaluate, jump_times
@@ -46,6 +48,9 @@ class RunResult:
     signals: dict[str, np.ndarray] = field(default_factory=dict)
     signal_names: dict[str, tuple[str, ...]] = field(default_factory=dict)
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: The supervisor's report: trips, time to the safe state, peak force and speed per joint
+    #: (:func:`safety_report`).
+    safety: dict[str, Any] = field(default_factory=dict)
     #: The compiled model the run stepped and its index, (MjModel, ModelIndex): the recording's
     #: 3D view reuses it instead of compiling the model again.
     plant: tuple[Any, Any] | None = None
@@ -162,9 +167,46 @@ def run(
         chunk = max(1, round(chunk_s / dt)) if chunk_s else n
         at += [(k1, partial(on_chunk, result, k1 - chunk, k1)) for k1 in range(chunk, n, chunk)]
         at.append((n, partial(on_chunk, result, (n - 1) // chunk * chunk, n)))
-    loop.run(at=at + _disturbances(scn, twin, n))
+    supervisor = None
+    if params.safety.enabled:
+        supervisor = Supervisor(
+            params.safety,
+            twin.pma.quadratic,
+            params.pma.max_contraction,
+            dt,
+            result.driven,
+        )
+    faults = FaultInjector(
+        list(scn.faults), twin, n, None if supervisor is None else supervisor.missed
+    )
+    loop.run(
+        at=at + _disturbances(scn, twin, n) + faults.scheduled,
+        supervisor=supervisor,
+        after_step=faults.after_step,
+    )
     result.metrics = compute_metrics(result)
+    result.safety = safety_report(result, supervisor)
     return result
+
+
+def safety_report(res: RunResult, supervisor: Supervisor | None) -> dict[str, Any]:
+    """The supervisor's trips (time [s], joint, reason), seconds from each trip to the safe
+    state (None: not reached), and per driven joint the peak true cable tension [N] and the peak
+    true joint speed [rad/s] of the run."""
+    tension = res.series("cable_tension_N")
+    angle = res.series("joint_angle_rad")
+    dt = res.t[1] - res.t[0] if res.t.size > 1 else 1.0
+    speed = np.abs(np.diff(angle, axis=0)) / dt if res.t.size > 1 else np.zeros_like(angle)
+    index = {name: JOINTS.index(name) for name in res.driven}
+    return {
+        "enabled": supervisor is not None,
+        "trips": supervisor.trips() if supervisor else [],
+        "time_to_safe_s": supervisor.time_to_safe_s() if supervisor else {},
+        "peak_force_N": {name: float(tension[:, j].max()) for name, j in index.items()},
+        "peak_speed_rad_s": {
+            name: float(speed[:, j].max()) if speed.size else 0.0 for name, j in index.items()
+        },
+    }
 
 
 def compute_metrics(res: RunResult) -> dict[str, dict[str, float]]:

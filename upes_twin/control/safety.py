@@ -1,0 +1,362 @@
+"""The safety supervisor: per-joint limits, plausibility checks, a watchdog and a protective stop,
+between the controllers and the regulators (ISO 13482's protective functions for a wearable
+robot: limits on force, speed and range, a protective stop, detection of sensor and
+communication faults).
+
+Per control sample, after the controllers and before the regulators, one compiled call
+(:func:`supervise`) checks every supervised joint against the sample the controllers just read:
+
+- limits: measured cable force, chamber pressure, joint angle range, joint speed (encoder
+  difference) and the controller's voltage rate of change;
+- plausibility: the measured force against the PMA law at the measured pressure and contraction
+  (beyond an absolute plus relative tolerance for ``implausible_samples`` samples in a row), a
+  load cell that does not change for ``stuck_samples`` samples (the chain's noise, about 1 LSB rms,
+  changes a live reading nearly every sample), a force jump in one sample that no physical force
+  makes (spike), an encoder that jumps faster than any joint turns;
+- a watchdog: a sample that brings no new sequence number (a missed sample) is a communication
+  fault.
+
+A trip is latched and named (:data:`REASONS`). The tripped joint's protective stop: its
+set-point voltage is ramped from the controller's value at the trip to 0 V at
+``stop_ramp_v_per_s`` (whatever the controller asks from then on). The safe state is the
+set-point at 0 V with the chamber pressure no longer rising: the PMA is exhausting and adds no
+energy; the wearer's arm is lowered by the torsion spring and the wearer, not dropped. With no
+trip the supervisor only observes: the voltages pass unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from upes_twin.joints import JOINTS
+from upes_twin.plant.jit import kernel
+from upes_twin.plant.pma import area_and_slope
+from upes_twin.units import PA_PER_BAR
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+FArray = NDArray[np.float64]
+IArray = NDArray[np.int64]
+
+#: Trip reasons by code (code 0: no trip), in the order the checks are made within a sample.
+REASONS = (
+    "",
+    "watchdog_missed_sample",
+    "load_cell_spike",
+    "load_cell_stuck",
+    "force_implausible",
+    "encoder_implausible",
+    "force_limit",
+    "pressure_limit",
+    "supply_pressure_low",
+    "angle_limit",
+    "speed_limit",
+    "voltage_rate_limit",
+)
+
+
+class SafetyParams(BaseModel):
+    """Safety supervisor: limits, plausibility tolerances, watchdog and protective stop."""
+
+    model_config = _STRICT
+    enabled: bool = Field(True, description="supervise the driven joints [-]; source: ISO 13482")
+    force_max_n: float = Field(
+        300.0,
+        gt=0,
+        le=980.665,
+        description="highest measured cable force [N]; source: paper Sec. 5 (260 N, the largest "
+        "assist force) plus 15 % for tracking overshoot (the bundled runs stay within 5 N of "
+        "their reference); below the MLT-100's 980.7 N rating (paper Table 2)",
+    )
+    pressure_max_bar: float = Field(
+        6.0,
+        gt=0,
+        le=10,
+        description="highest chamber pressure [bar, gauge]; source: FESTO DMSP-20 rating 0-6 bar "
+        "(paper Table 2); tripped only above it",
+    )
+    supply_min_bar: float = Field(
+        4.0,
+        ge=0,
+        le=10,
+        description="lowest supply pressure at the regulators' inlet [bar, gauge] (a pressure "
+        "switch on the supply line); source: assumption: above the 3.1 bar that the 260 N "
+        "elbow assist needs (bundled runs), below the 6.3 bar line; under it the assist the "
+        "controller asks for may not be delivered",
+    )
+    shoulder_max_deg: float = Field(
+        150.0,
+        gt=0,
+        le=180,
+        description="highest shoulder flexion [deg]; source: the model's joint range "
+        "(models/upes/arm.xml, 0-150 deg)",
+    )
+    elbow_max_deg: float = Field(
+        145.0,
+        gt=0,
+        le=180,
+        description="highest elbow flexion [deg]; source: the model's joint range "
+        "(models/upes/arm.xml, 0-145 deg)",
+    )
+    angle_min_deg: float = Field(
+        -2.0,
+        ge=-30,
+        le=0,
+        description="lowest joint angle [deg]; source: assumption: the rest stop is at 0 deg "
+        "(model's joint range); 2 deg below it is more than the stop's soft-contact penetration "
+        "and one encoder count (0.09 deg), so only a displaced or failed encoder reads it",
+    )
+    speed_max_rad_s: float = Field(
+        3.0,
+        gt=0,
+        le=50,
+        description="highest joint speed from the encoder difference [rad/s]; source: "
+        "assumption: an assisting device moves the arm at walking-pace arm speeds (about 1 "
+        "rad/s); 3 rad/s is over twice the fastest bundled run and below voluntary fast "
+        "movements (about 10 rad/s at the elbow)",
+    )
+    voltage_rate_max_v_s: float = Field(
+        2000.0,
+        gt=0,
+        description="highest rate of change of a controller's set-point voltage [V/s]; source: "
+        "assumption: the full 0-10 V span in 5 ms (one sample) is the most a sane controller "
+        "output does; a faster change is a controller fault",
+    )
+    implausible_tol_n: float = Field(
+        25.0,
+        gt=0,
+        le=500,
+        description="absolute tolerance of measured force against the PMA law [N]; source: "
+        "assumption: above the largest deviation in the bundled runs (18.6 N at the shoulder: "
+        "hysteresis, area drift, load-cell offset and noise)",
+    )
+    implausible_tol_rel: float = Field(
+        0.25,
+        ge=0,
+        le=5,
+        description="relative tolerance of measured force against the PMA law [-], added to the "
+        "absolute one; source: assumption: the PMA area drift and hysteresis are below 10 %",
+    )
+    implausible_samples: int = Field(
+        10,
+        ge=1,
+        le=1000,
+        description="samples in a row beyond the tolerance before a trip [-] (10 = 50 ms); "
+        "source: assumption: longer than the felt pressure's hysteresis transient of a jump",
+    )
+    stuck_samples: int = Field(
+        30,
+        ge=2,
+        le=10000,
+        description="samples in a row with the same load-cell code before a trip [-] (30 = "
+        "0.15 s); source: assumption: with the chain's noise of about 1 LSB rms a live reading "
+        "repeats with probability < 0.4 per sample (the bundled runs: at most 12 in a row), so "
+        "30 repeats happen < 1e-11 per sample",
+    )
+    spike_n: float = Field(
+        60.0,
+        gt=0,
+        le=1000,
+        description="largest change of the measured force in one sample [N]; source: "
+        "assumption: the regulator's lag (wn = 3.5 rad/s) limits the pressure rate to about "
+        "1 MPa/s, about 7 N per sample at 1.4e-3 m^2; 60 N leaves room for a bump on the arm",
+    )
+    encoder_rate_max_rad_s: float = Field(
+        30.0,
+        gt=0,
+        le=1000,
+        description="largest encoder change in one sample as a rate [rad/s]; source: assumption: "
+        "above the fastest human elbow motions (about 20 rad/s in throwing), so only a failed "
+        "encoder reads it",
+    )
+    watchdog_missed_samples: int = Field(
+        1,
+        ge=1,
+        le=100,
+        description="samples in a row without a new sample before a trip [-]; source: a missed "
+        "sample is a communication fault (ISO 13482's detection of communication faults)",
+    )
+    stop_ramp_v_per_s: float = Field(
+        40.0,
+        gt=0,
+        le=1e6,
+        description="rate of the protective stop's set-point ramp to 0 V [V/s] (10 V in 0.25 s); "
+        "source: assumption: slower than an instant vent, so the regulator's exhaust (wn = 3.5 "
+        "rad/s) and not a step sets the pressure's fall and the wearer takes up the load over "
+        "its reaction time (about 0.2 s); fast enough to be safe within 0.5 s",
+    )
+
+
+@kernel
+def supervise(
+    k: int,
+    obs: FArray,
+    voltage: FArray,
+    watched: IArray,
+    limits: FArray,
+    counts: IArray,
+    quadratic: FArray,
+    max_contraction: float,
+    inv_dt: float,
+    ramp_v_per_sample: float,
+    supply_pa: FArray,
+    state: IArray,
+) -> int:
+    """Check sample k of the loop's arrays; override the set-points of tripped joints.
+
+    ``obs`` (n, 6, 4) the loop's observation (rows of :data:`upes_twin.plant.twin.OBSERVATION`),
+    ``voltage`` (n, 4) [V] the controllers' set-points, changed in place for tripped joints;
+    ``watched`` (4,) 1 for a supervised joint; ``limits`` (12, 4): force [N], pressure [Pa],
+    angle min and max [rad], speed [rad/s], voltage rate [V/s], tolerance [N] and relative [-],
+    spike [N], encoder rate [rad/s], set-point at the trip [V], lowest supply [Pa];
+    ``supply_pa`` (4,) the regulators' supply pressure [Pa, gauge]; ``counts`` (3,): the
+    implausible, stuck and watchdog sample counts; ``state`` (6, 4) int: reason, trip sample,
+    safe sample (-1 before), stuck and implausible run lengths, missed samples in a row (set by
+    the communication link). Returns the number of joints in protective stop.
+    """
+    stopped = 0
+    for j in range(watched.shape[0]):
+        if watched[j] == 0:
+            continue
+        if state[0, j] == 0:
+            f = obs[k, 0, j]
+            p = obs[k, 2, j] * PA_PER_BAR
+            theta = obs[k, 5, j]
+            reason = 0
+            if state[5, j] >= counts[2]:
+                reason = 1
+            if k > 0:
+                df = f - obs[k - 1, 0, j]
+                if reason == 0 and abs(df) > limits[8, j]:
+                    reason = 2
+                state[3, j] = state[3, j] + 1 if df == 0.0 else 0
+                if reason == 0 and state[3, j] >= counts[1]:
+                    reason = 3
+            area, _ = area_and_slope(
+                quadratic[j, 0], quadratic[j, 1], quadratic[j, 2], max_contraction, obs[k, 3, j]
+            )
+            model = p * area
+            if abs(f - model) > limits[6, j] + limits[7, j] * model:
+                state[4, j] += 1
+            else:
+                state[4, j] = 0
+            if reason == 0 and state[4, j] >= counts[0]:
+                reason = 4
+            speed = 0.0
+            if k > 0:
+                speed = abs(theta - obs[k - 1, 5, j]) * inv_dt
+                if reason == 0 and speed > limits[9, j]:
+                    reason = 5
+            if reason == 0 and f > limits[0, j]:
+                reason = 6
+            if reason == 0 and p > limits[1, j]:
+                reason = 7
+            if reason == 0 and supply_pa[j] < limits[11, j]:
+                reason = 8
+            if reason == 0 and not limits[2, j] <= theta <= limits[3, j]:
+                reason = 9
+            if reason == 0 and speed > limits[4, j]:
+                reason = 10
+            rate = abs(voltage[k, j] - voltage[k - 1, j]) * inv_dt if k > 0 else 0.0
+            if reason == 0 and rate > limits[5, j]:
+                reason = 11
+            if reason == 0:
+                continue
+            state[0, j] = reason
+            state[1, j] = k
+            limits[10, j] = voltage[k - 1, j] if k > 0 else 0.0
+        stopped += 1
+        v = limits[10, j] - ramp_v_per_sample * (k - state[1, j])
+        voltage[k, j] = v if v > 0.0 else 0.0
+        if state[2, j] < 0 and voltage[k, j] == 0.0 and k > 0 and obs[k, 2, j] <= obs[k - 1, 2, j]:
+            state[2, j] = k
+    return stopped
+
+
+class Supervisor:
+    """One run's supervisor over the loop's arrays ``observation`` (n, 6, 4) and ``voltage``
+    (n, 4) [V], watching the ``driven`` joints. :meth:`check` is the loop's per-sample call."""
+
+    def __init__(
+        self,
+        params: SafetyParams,
+        quadratic: FArray,
+        max_contraction: float,
+        dt: float,
+        driven: list[str],
+    ) -> None:
+        self.params = params
+        self.dt = dt
+        n = len(JOINTS)
+        self.watched = np.array([int(params.enabled and j in driven) for j in JOINTS], np.int64)
+        deg = math.pi / 180.0
+        top = [
+            (params.shoulder_max_deg if j.endswith("shoulder") else params.elbow_max_deg) * deg
+            for j in JOINTS
+        ]
+        rows = (
+            params.force_max_n,
+            params.pressure_max_bar * PA_PER_BAR,
+            params.angle_min_deg * deg,
+            top,
+            params.speed_max_rad_s,
+            params.voltage_rate_max_v_s,
+            params.implausible_tol_n,
+            params.implausible_tol_rel,
+            params.spike_n,
+            params.encoder_rate_max_rad_s,
+            0.0,
+            params.supply_min_bar * PA_PER_BAR,
+        )
+        self.limits = np.array([np.broadcast_to(r, (n,)) for r in rows], dtype=float)
+        self.counts = np.array(
+            [params.implausible_samples, params.stuck_samples, params.watchdog_missed_samples],
+            np.int64,
+        )
+        self.state = np.zeros((6, n), np.int64)
+        self.state[2] = -1
+        #: Missed samples in a row per joint, (4,): set by the communication link (a fault).
+        self.missed = self.state[5]
+        self._quadratic = np.ascontiguousarray(quadratic, dtype=float)
+        self._emax = float(max_contraction)
+        self._ramp = params.stop_ramp_v_per_s * dt
+
+    def bind(self, observation: FArray, voltage: FArray, supply_pa: FArray) -> tuple:
+        """The arguments of :func:`supervise` after k, for the loop's arrays and the regulators'
+        live supply pressures [Pa]."""
+        return (
+            observation,
+            voltage,
+            self.watched,
+            self.limits,
+            self.counts,
+            self._quadratic,
+            self._emax,
+            1.0 / self.dt,
+            self._ramp,
+            supply_pa,
+            self.state,
+        )
+
+    def trips(self) -> list[dict[str, object]]:
+        """The latched trips: time [s], joint, reason, in JOINTS order."""
+        return [
+            {
+                "time_s": float(self.state[1, j] * self.dt),
+                "joint": JOINTS[j],
+                "reason": REASONS[self.state[0, j]],
+            }
+            for j in range(len(JOINTS))
+            if self.state[0, j]
+        ]
+
+    def time_to_safe_s(self) -> dict[str, float | None]:
+        """Per tripped joint, seconds from the trip to the safe state (None: not reached)."""
+        out: dict[str, float | None] = {}
+        for j in np.flatnonzero(self.state[0]):
+            safe = self.state[2, j]
+            out[JOINTS[j]] = None if safe < 0 else float((safe - self.state[1, j]) * self.dt)
+        return out

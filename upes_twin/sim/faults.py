@@ -1,0 +1,205 @@
+"""Faults injected from a scenario's ``[[faults]]`` tables: physical events in the plant or the
+sensor chain (never in the controller), each on one joint from ``start_s`` for ``duration_s``
+(to the end of the run when not given)::
+
+    [[faults]]
+    kind = "load_cell_spike"
+    joint = "left_elbow"
+    start_s = 5.0
+    error_N = 200.0
+
+Kinds: ``load_cell_dropout`` (the amplifier output reads 0 V), ``load_cell_stuck`` (the reading
+holds its last value), ``load_cell_spike`` (one sample off by ``error_N``), ``encoder_loss`` (the
+absolute encoder's serial line reads all zeros: 0 rad), ``missed_samples`` (the controller gets
+no new sample: the readings hold and the sequence number does not advance), ``cable_break`` (the
+cable goes slack: the PMA pulls on nothing), ``supply_loss`` (compressor off: the regulator's
+inlet pressure decays with ``decay_s``).
+
+The sensor and link faults change the twin's new sample after each step (a Python hook, only in
+runs with faults); the cable and the supply are changed by calls scheduled at the start and end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from upes_twin.joints import JOINTS
+from upes_twin.units import PA_PER_BAR
+
+if TYPE_CHECKING:
+    from upes_twin.plant.twin import Twin
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class _Fault(BaseModel):
+    model_config = _STRICT
+    joint: str = Field(description=f"joint the fault is on, one of {', '.join(JOINTS)}")
+    start_s: float = Field(ge=0, le=3600, description="start of the fault [s]")
+    duration_s: float | None = Field(
+        None, gt=0, le=3600, description="length of the fault [s]; not given: to the end"
+    )
+
+    @field_validator("joint")
+    @classmethod
+    def _known_joint(cls, value: str) -> str:
+        if value not in JOINTS:
+            raise ValueError(f"unknown joint {value!r}; allowed: {', '.join(JOINTS)}")
+        return value
+
+    def window(self, dt: float, n: int) -> tuple[int, int]:
+        """First and one-past-last sample of the fault [-], within 0..n."""
+        k0 = min(round(self.start_s / dt), n)
+        k1 = n if self.duration_s is None else min(round((self.start_s + self.duration_s) / dt), n)
+        return k0, max(k1, k0 + 1)
+
+
+class LoadCellDropout(_Fault):
+    """The load cell's amplifier output reads 0 V (a broken signal wire)."""
+
+    kind: Literal["load_cell_dropout"]
+
+
+class LoadCellStuck(_Fault):
+    """The load-cell reading holds its value at the start (a frozen ADC channel)."""
+
+    kind: Literal["load_cell_stuck"]
+
+
+class LoadCellSpike(_Fault):
+    """One sample of the load cell off by ``error_N`` (electrical interference)."""
+
+    kind: Literal["load_cell_spike"]
+    error_N: float = Field(
+        200.0, ge=-1000, le=1000, description="error of the one sample [N]; 0 is no fault"
+    )
+
+
+class EncoderLoss(_Fault):
+    """The absolute encoder's serial line is lost: it reads all zeros (0 rad)."""
+
+    kind: Literal["encoder_loss"]
+
+
+class MissedSamples(_Fault):
+    """The controller gets no new sample: readings hold, the sequence number does not advance."""
+
+    kind: Literal["missed_samples"]
+
+
+class CableBreak(_Fault):
+    """The cable goes slack: the PMA pulls on nothing (no force on the joint or the load cell)."""
+
+    kind: Literal["cable_break"]
+
+
+class SupplyLoss(_Fault):
+    """The compressor stops: the joint regulator's inlet pressure decays exponentially."""
+
+    kind: Literal["supply_loss"]
+    decay_s: float = Field(
+        0.5,
+        gt=0,
+        le=60,
+        description="time constant of the inlet pressure's decay [s]; source: assumption: a "
+        "short supply line bled by the regulators' consumption empties within a second or two",
+    )
+
+
+Fault = Annotated[
+    LoadCellDropout
+    | LoadCellStuck
+    | LoadCellSpike
+    | EncoderLoss
+    | MissedSamples
+    | CableBreak
+    | SupplyLoss,
+    Field(discriminator="kind"),
+]
+#: Fault kinds in the order the scenario file documents them.
+KINDS = (
+    "load_cell_dropout",
+    "load_cell_stuck",
+    "load_cell_spike",
+    "encoder_loss",
+    "missed_samples",
+    "cable_break",
+    "supply_loss",
+)
+_FORCE, _ANGLE = 0, 5  # rows of the twin's sample: load cell [N], encoder [rad]
+#: Lowest inlet pressure the decay reaches [bar]: the regulator's own check wants > 0.
+_SUPPLY_FLOOR_BAR = 1e-3
+
+
+class FaultInjector:
+    """The faults of one run on ``twin`` of ``n`` samples; ``missed`` (4,) is the supervisor's
+    count of missed samples in a row (the sequence-number check), or None."""
+
+    def __init__(
+        self, faults: list[Fault], twin: Twin, n: int, missed: np.ndarray | None = None
+    ) -> None:
+        self.twin = twin
+        self.n = n
+        self.missed = missed
+        self._k = 0  # the sample the twin's latest step produced
+        self._sensor: list[tuple[int, int, int, _Fault]] = []
+        self.scheduled: list[tuple[int, Callable[[], object]]] = []
+        self._held: dict[int, tuple[float, float]] = {}
+        #: The latest delivered readings: load cell [N] and encoder [rad], (2, 4).
+        self._last = np.array([twin.sample[_FORCE], twin.sample[_ANGLE]])
+        for fault in faults:
+            k0, k1 = fault.window(twin.dt, n)
+            j = JOINTS.index(fault.joint)
+            if isinstance(fault, CableBreak):
+                a = int(twin.index.pma_actuator_id[j])
+                top = float(twin.model.actuator_forcerange[a, 1])
+                self.scheduled.append((k0, lambda a=a: self._force_top(a, 0.0)))
+                if k1 < n:
+                    self.scheduled.append((k1, lambda a=a, top=top: self._force_top(a, top)))
+            else:
+                self._sensor.append((k0, k1, j, fault))
+        self.after_step = (self._after_step,) if self._sensor else ()
+
+    def _force_top(self, actuator: int, top: float) -> None:
+        self.twin.model.actuator_forcerange[actuator, 1] = top
+
+    def _after_step(self) -> None:
+        self._k += 1
+        k, twin = self._k, self.twin
+        sample, measured = twin.sample, twin.measured
+        for k0, k1, j, fault in self._sensor:
+            if not k0 <= k < k1:
+                if k == k1 and isinstance(fault, MissedSamples) and self.missed is not None:
+                    self.missed[j] = 0
+                elif k == k1 and isinstance(fault, SupplyLoss):
+                    twin.set_supply_bar(twin.params.regulator.supply_pressure_bar, j)
+                continue
+            if isinstance(fault, LoadCellDropout):
+                sample[_FORCE, j] = measured[j] = 0.0
+            elif isinstance(fault, LoadCellStuck):
+                if k == k0:
+                    self._held[id(fault)] = (float(twin.sample[_FORCE, j]), 0.0)
+                sample[_FORCE, j] = measured[j] = self._held[id(fault)][0]
+            elif isinstance(fault, LoadCellSpike):
+                if k == k0:
+                    sample[_FORCE, j] = measured[j] = measured[j] + fault.error_N
+            elif isinstance(fault, EncoderLoss):
+                sample[_ANGLE, j] = 0.0
+            elif isinstance(fault, MissedSamples):
+                if k == k0:
+                    self._held[id(fault)] = (float(self._last[0, j]), float(self._last[1, j]))
+                force, angle = self._held[id(fault)]
+                sample[_FORCE, j] = measured[j] = force
+                sample[_ANGLE, j] = angle
+                if self.missed is not None:
+                    self.missed[j] += 1
+            elif isinstance(fault, SupplyLoss):
+                p = twin.regulator.supply_pa[j] / PA_PER_BAR * math.exp(-twin.dt / fault.decay_s)
+                twin.set_supply_bar(max(p, _SUPPLY_FLOOR_BAR), j)
+        self._last[0] = sample[_FORCE]
+        self._last[1] = sample[_ANGLE]
