@@ -51,6 +51,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         res = run(scn, path, **kwargs)
     print(metrics_table(res.metrics, paper, res.controllers, not_comparable))
+    print(safety_lines(res.safety))
     if args.save:
         print(f"wrote {args.save}")
     json_out(
@@ -65,6 +66,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             "controllers": res.controllers,
             "gains": res.gains,
             "metrics": res.metrics,
+            "safety": res.safety,
             "paper": {
                 "table": file_scn.paper.get("table"),
                 "comparable": paper is not None,
@@ -80,6 +82,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     if live:  # last: --serve keeps serving here until Ctrl-C
         live.finish(res, args)
     return 0
+
+
+def safety_lines(safety: dict[str, Any]) -> str:
+    """The supervisor's trips, one line each with the time to the safe state, or that none."""
+    if not safety.get("enabled"):
+        return "safety: supervisor off ([safety] enabled = false)"
+    if not safety["trips"]:
+        return "safety: no trip"
+    lines = ["safety trips:"]
+    for trip in safety["trips"]:
+        safe = safety["time_to_safe_s"].get(trip["joint"])
+        after = "not reached" if safe is None else f"{safe:.3f} s after the trip"
+        when, joint, reason = trip["time_s"], trip["joint"], trip["reason"]
+        lines.append(f"  {when:8.3f} s  {joint:<14} {reason:<24} safe state {after}")
+    return "\n".join(lines)
 
 
 #: The flag that sets each Scenario field from the command line.

@@ -11,8 +11,9 @@ Per control sample, after the controllers and before the regulators, one compile
 - plausibility: the measured force against the PMA law at the measured pressure and contraction
   (beyond an absolute plus relative tolerance for ``implausible_samples`` samples in a row), a
   load cell that does not change for ``stuck_samples`` samples (the chain's noise, about 1 LSB rms,
-  changes a live reading nearly every sample), a force jump in one sample that no physical force
-  makes (spike), an encoder that jumps faster than any joint turns;
+  changes a live reading nearly every sample), a single-sample outlier that no physical force
+  makes (a spike: beyond ``spike_n`` into a sample and back out of it, seen one sample late), an
+  encoder that jumps faster than any joint turns;
 - a watchdog: a sample that brings no new sequence number (a missed sample) is a communication
   fault.
 
@@ -160,7 +161,8 @@ class SafetyParams(BaseModel):
         60.0,
         gt=0,
         le=1000,
-        description="largest change of the measured force in one sample [N]; source: "
+        description="largest change of the measured force into and out of one sample [N] (a "
+        "spike: both, in opposite directions); source: "
         "assumption: the regulator's lag (wn = 3.5 rad/s) limits the pressure rate to about "
         "1 MPa/s, about 7 N per sample at 1.4e-3 m^2; 60 N leaves room for a bump on the arm",
     )
@@ -184,9 +186,11 @@ class SafetyParams(BaseModel):
         gt=0,
         le=1e6,
         description="rate of the protective stop's set-point ramp to 0 V [V/s] (10 V in 0.25 s); "
-        "source: assumption: slower than an instant vent, so the regulator's exhaust (wn = 3.5 "
-        "rad/s) and not a step sets the pressure's fall and the wearer takes up the load over "
-        "its reaction time (about 0.2 s); fast enough to be safe within 0.5 s",
+        "source: assumption: not a step, so the chamber empties through the regulator's "
+        "pressure loop (here its lag, wn = 3.5 rad/s, sets the fall: the 4 kg elbow lowers at "
+        "<= 0.27 rad/s with any rate from 10 V/s to a step) and the wearer takes up the load "
+        "over a reaction time (about 0.2 s) even with a faster valve; fast enough that the "
+        "set-point is 0 V within 0.25 s of a trip",
     )
 
 
@@ -230,8 +234,11 @@ def supervise(
                 reason = 1
             if k > 0:
                 df = f - obs[k - 1, 0, j]
-                if reason == 0 and abs(df) > limits[8, j]:
-                    reason = 2
+                if reason == 0 and k > 1 and abs(df) > limits[8, j]:
+                    # A spike: a jump beyond the limit into sample k-1 and back out of it.
+                    before = obs[k - 1, 0, j] - obs[k - 2, 0, j]
+                    if abs(before) > limits[8, j] and before * df < 0.0:
+                        reason = 2
                 state[3, j] = state[3, j] + 1 if df == 0.0 else 0
                 if reason == 0 and state[3, j] >= counts[1]:
                     reason = 3

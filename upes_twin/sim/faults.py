@@ -6,7 +6,7 @@ sensor chain (never in the controller), each on one joint from ``start_s`` for `
     kind = "load_cell_spike"
     joint = "left_elbow"
     start_s = 5.0
-    error_N = 200.0
+    error_N = 100.0
 
 Kinds: ``load_cell_dropout`` (the amplifier output reads 0 V), ``load_cell_stuck`` (the reading
 holds its last value), ``load_cell_spike`` (one sample off by ``error_N``), ``encoder_loss`` (the
@@ -76,7 +76,7 @@ class LoadCellSpike(_Fault):
 
     kind: Literal["load_cell_spike"]
     error_N: float = Field(
-        200.0, ge=-1000, le=1000, description="error of the one sample [N]; 0 is no fault"
+        100.0, ge=-1000, le=1000, description="error of the one sample [N]; 0 is no fault"
     )
 
 

@@ -1,0 +1,187 @@
+"""The safety supervisor and the injected faults: each fault kind is detected and its joint is
+in the safe state within 0.5 s; no bundled scenario trips without a fault; the supervisor only
+observes until a trip; its bad configuration and a bad fault table are one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_cli_run import cli, one_line_error
+
+from upes_twin.control.safety import REASONS, SafetyParams, Supervisor, supervise
+from upes_twin.joints import JOINTS
+from upes_twin.params import TwinParams, with_overrides
+from upes_twin.plant.pma import make_pma, rest_lengths_m
+from upes_twin.sim.faults import KINDS
+from upes_twin.sim.scenario import bundled, expand_sweep, load_scenario, scenario_params
+from upes_twin.sim.simulation import run
+
+#: What the supervisor names each fault as (the check that sees it first).
+EXPECTED_REASON = {
+    "load_cell_dropout": "force_implausible",
+    "load_cell_stuck": "load_cell_stuck",
+    "load_cell_spike": "load_cell_spike",
+    "encoder_loss": "encoder_implausible",
+    "missed_samples": "watchdog_missed_sample",
+    "cable_break": "force_implausible",
+    "supply_loss": "supply_pressure_low",
+}
+#: The spec's bound from the fault's start to the safe state [s].
+SAFE_WITHIN_S = 0.5
+
+
+def test_every_fault_kind_has_a_bundled_campaign_scenario():
+    assert set(EXPECTED_REASON) == set(KINDS)
+    assert {f"faults_{k}" for k in KINDS} <= set(bundled())
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_fault_is_detected_and_the_joint_safe_within_half_a_second(kind):
+    scn, path = load_scenario(f"faults_{kind}")
+    fault = scn.faults[0]
+    res = run(scn.model_copy(update={"duration_s": fault.start_s + 1.0}), path)
+    assert np.all(np.isfinite(res.observation)) and np.all(np.isfinite(res.voltage))
+    (trip,) = res.safety["trips"]
+    assert trip["joint"] == fault.joint
+    assert trip["reason"] == EXPECTED_REASON[kind]
+    assert fault.start_s - 1e-9 <= trip["time_s"] <= fault.start_s + SAFE_WITHIN_S
+    safe = res.safety["time_to_safe_s"][fault.joint]
+    assert safe is not None and trip["time_s"] + safe - fault.start_s <= SAFE_WITHIN_S + 1e-9
+    j = JOINTS.index(fault.joint)
+    k_trip = round(trip["time_s"] / (res.t[1] - res.t[0]))
+    after = res.voltage[k_trip:, j]
+    # The protective stop: the set-point ramps down at its rate, never up, and stays at 0 V.
+    rate = res.params.safety.stop_ramp_v_per_s * (res.t[1] - res.t[0])
+    assert np.all(np.diff(after) <= 1e-12) and np.all(np.diff(after) >= -rate - 1e-9)
+    assert after[-1] == 0.0
+    # No drop: the arm is lowered slower than the supervisor's speed limit (true angle).
+    assert res.safety["peak_speed_rad_s"][fault.joint] < res.params.safety.speed_max_rad_s
+
+
+def _no_fault_scenarios():
+    return [name for name, path in bundled().items() if not load_scenario(str(path))[0].faults]
+
+
+@pytest.mark.parametrize("name", _no_fault_scenarios())
+def test_no_trip_without_a_fault_shortened(name):
+    scn, path = load_scenario(name)
+    runs = list(expand_sweep(scn))
+    for case in {runs[0].name: runs[0], runs[-1].name: runs[-1]}.values():
+        res = run(case.model_copy(update={"duration_s": min(case.duration_s, 3.0)}), path)
+        assert res.safety["enabled"] and res.safety["trips"] == [], res.safety
+
+
+PAPER = sorted(n for n in _no_fault_scenarios() if load_scenario(n)[0].paper)
+
+
+@pytest.mark.parametrize("seed", [2, 7, 11])
+def test_no_trip_in_the_paper_scenarios_in_full(seed):
+    assert len(PAPER) >= 8  # Tables 4 and 6, the jump tests
+    for name in PAPER:
+        scn, path = load_scenario(name)
+        res = run(scn, path, seed=seed)
+        assert res.safety["trips"] == [], (name, seed, res.safety)
+        assert max(res.safety["peak_force_N"].values()) < res.params.safety.force_max_n
+
+
+def test_the_supervisor_only_observes_until_a_trip():
+    scn, path = load_scenario("jump_elbow_ipsmc_leso")
+    scn = scn.model_copy(update={"duration_s": 6.0})
+    params = scenario_params(scn, path)
+    on = run(scn, path, params=params)
+    off = run(scn, path, params=with_overrides(params, {"safety.enabled": False}))
+    assert off.safety == {**off.safety, "enabled": False, "trips": []}
+    np.testing.assert_array_equal(on.voltage, off.voltage)
+    np.testing.assert_array_equal(on.observation, off.observation)
+
+
+def _supervisor(**limits):
+    params = SafetyParams(**limits)
+    pma_params = TwinParams().pma
+    pma = make_pma(pma_params, rest_lengths_m(pma_params))
+    sup = Supervisor(params, pma.quadratic, pma_params.max_contraction, 0.005, ["left_elbow"])
+    n = 200
+    obs = np.zeros((n, 6, 4))
+    obs[:, 4:, :] = 1.0  # joint angle [rad], mid-range
+    obs[:, 0, :] = np.arange(n)[:, None] % 2 * 0.5  # a live load cell: the code changes
+    voltage = np.full((n, 4), 5.0)
+    supply = np.full(4, 6.3e5)
+    return sup, obs, voltage, sup.bind(obs, voltage, supply)
+
+
+def test_a_force_over_the_limit_trips_latches_and_ramps_the_set_point_down():
+    sup, obs, voltage, args = _supervisor(force_max_n=100.0, implausible_tol_n=500.0)
+    obs[50:53, 0, 1] = 150.0  # over the limit for three samples, then back
+    for k in range(obs.shape[0]):
+        supervise(k, *args)
+    (trip,) = sup.trips()
+    assert trip == {"time_s": 0.25, "joint": "left_elbow", "reason": "force_limit"}
+    # From the set-point before the trip (5 V) at 40 V/s = 0.2 V per sample: 0 V after 25.
+    np.testing.assert_allclose(voltage[50:76, 1], np.clip(5.0 - 0.2 * np.arange(26), 0, None))
+    assert np.all(voltage[76:, 1] == 0.0)  # latched: the cause went away at sample 53
+    assert np.all(voltage[:, 0] == 5.0)  # an unwatched joint passes unchanged
+    assert sup.time_to_safe_s()["left_elbow"] == pytest.approx(0.125, abs=0.005 + 1e-9)
+
+
+def _trips_of(obs, args, sup):
+    for k in range(obs.shape[0]):
+        supervise(k, *args)
+    return [t["reason"] for t in sup.trips()]
+
+
+def test_an_encoder_jump_trips_as_implausible_and_a_slow_overrun_as_the_angle_limit():
+    sup, obs, voltage, args = _supervisor()
+    obs[100:, 5, 1] = 2.0  # 1 rad in one sample: 200 rad/s
+    assert _trips_of(obs, args, sup) == ["encoder_implausible"]
+    sup, obs, voltage, args = _supervisor()
+    obs[:, 5, 1] = np.linspace(1.0, 3.0, obs.shape[0])  # 2 rad/s, through 145 deg = 2.53 rad
+    assert _trips_of(obs, args, sup) == ["angle_limit"]
+    assert sup.trips()[0]["time_s"] == pytest.approx((2.530727 - 1.0) / 2.0, abs=0.01)
+
+
+def test_a_chamber_pressure_over_the_rating_trips_as_the_pressure_limit():
+    sup, obs, voltage, args = _supervisor()
+    obs[100:, 2, 1] = 6.5  # bar, over the DMSP-20's 6 bar
+    assert _trips_of(obs, args, sup) == ["pressure_limit"]
+    assert set(_trips_of(obs, args, sup)) <= set(REASONS)
+
+
+def test_a_negative_limit_in_the_params_file_is_one_line_exit_2(tmp_path):
+    bad = tmp_path / "p.toml"
+    bad.write_text("[safety]\nforce_max_n = -5.0\n")
+    line = one_line_error(cli("run", "noload_elbow_140", "--headless", "--params", str(bad)))
+    assert "safety.force_max_n" in line
+
+
+@pytest.mark.parametrize(
+    ("table", "named"),
+    [
+        ('kind = "valve_on_fire"\njoint = "left_elbow"\nstart_s = 1.0', "faults"),
+        ('kind = "load_cell_spike"\njoint = "left_elbow"\nstart_s = 1.0\nsize = 3', "size"),
+        ('kind = "encoder_loss"\njoint = "right_elbow"\nstart_s = 1.0', "not driven"),
+        ('kind = "encoder_loss"\njoint = "left_elbow"\nstart_s = -1.0', "start_s"),
+    ],
+)
+def test_a_bad_fault_table_is_one_line_exit_2(tmp_path, table, named):
+    text = load_scenario("faults_encoder_loss")[1].read_text()
+    scn = tmp_path / "bad.toml"
+    scn.write_text(text[: text.index("[[faults]]")] + "[[faults]]\n" + table + "\n")
+    line = one_line_error(cli("run", str(scn), "--headless"))
+    assert named in line
+
+
+def test_run_prints_the_trips_and_writes_the_safety_section(tmp_path):
+    out = tmp_path / "r.json"
+    proc = cli(
+        "run", "faults_load_cell_spike", "--headless", "--duration", "8.5", "--json", str(out)
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "safety trips:" in proc.stdout and "load_cell_spike" in proc.stdout
+    safety = json.loads(out.read_text())["safety"]
+    assert [t["reason"] for t in safety["trips"]] == ["load_cell_spike"]
+    assert set(safety) >= {"trips", "time_to_safe_s", "peak_force_N", "peak_speed_rad_s"}
+    proc = cli("run", "noload_elbow_140", "--headless", "--duration", "1", "--json", str(out))
+    assert "safety: no trip" in proc.stdout
+    assert json.loads(out.read_text())["safety"]["trips"] == []
