@@ -81,7 +81,7 @@ def _report_batch(outcomes: list[Any], out_dir: Path, total: int, stopped: bool)
     rows = summary_rows(outcomes)
     print(
         table(
-            ["scenario", "joint", "status", "max |e| [N]", "RMSE [N]", "error"],
+            ["scenario", "joint", "status", "max |e| [N]", "RMSE [N]", "safety trip", "error"],
             [
                 [
                     r["scenario"],
@@ -89,6 +89,7 @@ def _report_batch(outcomes: list[Any], out_dir: Path, total: int, stopped: bool)
                     r["status"],
                     r.get("max_abs_error_N"),
                     r.get("rmse_N"),
+                    f"{r['trip']} at {r['trip_time_s']:g} s" if r.get("trip") else "",
                     r["error"],
                 ]
                 for r in rows

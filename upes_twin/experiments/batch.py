@@ -52,6 +52,8 @@ class Outcome:
     error: str = ""
     rrd: str | None = None
     interrupted: bool = False  #: stopped by Ctrl-C before it finished
+    #: The safety supervisor's report (:func:`upes_twin.sim.simulation.safety_report`).
+    safety: dict[str, Any] = field(default_factory=dict)
 
 
 def run_job(job: Job) -> Outcome:
@@ -78,6 +80,7 @@ def run_job(job: Job) -> Outcome:
             res.controllers,
             dict(scn.paper),
             rrd=job.rrd,
+            safety=res.safety,
         )
     except (ConfigError, ControllerFailure) as err:  # one line that already says where
         return Outcome(name, False, time.perf_counter() - start, error=str(err))
@@ -327,7 +330,8 @@ def discard_unfinished(jobs: Iterable[Job], since: float) -> None:
 
 
 def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
-    """One row per (run, driven joint), failed runs as one row with their error."""
+    """One row per (run, driven joint): metrics and the supervisor's trip of the joint; failed
+    runs as one row with their error."""
     rows = []
     for out in outcomes:
         if not out.ok:
@@ -342,7 +346,9 @@ def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
                 }
             )
             continue
+        trips = {t["joint"]: t for t in out.safety.get("trips", [])}
         for joint, m in out.metrics.items():
+            trip = trips.get(joint, {})
             rows.append(
                 {
                     "scenario": out.name,
@@ -352,6 +358,11 @@ def summary_rows(outcomes: Sequence[Outcome]) -> list[dict[str, Any]]:
                     "error": "",
                     "seconds": round(out.seconds, 3),
                     **m,
+                    "trip": trip.get("reason", ""),
+                    "trip_time_s": trip.get("time_s"),
+                    "time_to_safe_s": out.safety.get("time_to_safe_s", {}).get(joint),
+                    "peak_force_N": out.safety.get("peak_force_N", {}).get(joint),
+                    "peak_speed_rad_s": out.safety.get("peak_speed_rad_s", {}).get(joint),
                     **({"rrd": out.rrd} if out.rrd else {}),
                 }
             )
