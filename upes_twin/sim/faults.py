@@ -158,9 +158,9 @@ class FaultInjector:
             if isinstance(fault, CableBreak):
                 a = int(twin.index.pma_actuator_id[j])
                 top = float(twin.model.actuator_forcerange[a, 1])
+                # Mended at the end (after the last sample at the latest): the model is as built.
                 self.scheduled.append((k0, lambda a=a: self._force_top(a, 0.0)))
-                if k1 < n:
-                    self.scheduled.append((k1, lambda a=a, top=top: self._force_top(a, top)))
+                self.scheduled.append((k1, lambda a=a, top=top: self._force_top(a, top)))
             else:
                 self._sensor.append((k0, k1, j, fault))
         self.after_step = (self._after_step,) if self._sensor else ()

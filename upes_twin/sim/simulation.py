@@ -195,17 +195,14 @@ def safety_report(res: RunResult, supervisor: Supervisor | None) -> dict[str, An
     true joint speed [rad/s] of the run."""
     tension = res.series("cable_tension_N")
     angle = res.series("joint_angle_rad")
-    dt = res.t[1] - res.t[0] if res.t.size > 1 else 1.0
-    speed = np.abs(np.diff(angle, axis=0)) / dt if res.t.size > 1 else np.zeros_like(angle)
+    speed = np.abs(np.diff(angle, axis=0, prepend=angle[:1])) / res.params.simulation.control_dt_s
     index = {name: JOINTS.index(name) for name in res.driven}
     return {
         "enabled": supervisor is not None,
         "trips": supervisor.trips() if supervisor else [],
         "time_to_safe_s": supervisor.time_to_safe_s() if supervisor else {},
         "peak_force_N": {name: float(tension[:, j].max()) for name, j in index.items()},
-        "peak_speed_rad_s": {
-            name: float(speed[:, j].max()) if speed.size else 0.0 for name, j in index.items()
-        },
+        "peak_speed_rad_s": {name: float(speed[:, j].max()) for name, j in index.items()},
     }
 
 

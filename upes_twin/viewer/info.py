@@ -110,7 +110,8 @@ def params_markdown(result: RunResult) -> str:
 
 
 def metrics_markdown(result: RunResult) -> str:
-    """Metrics per driven joint (and the paper's values when the scenario lists them)."""
+    """Metrics per driven joint (and the paper's values when the scenario lists them), and the
+    safety supervisor's trips."""
     if not result.metrics:
         return "# Metrics\n\n(computed at the end of the run)\n"
     names = sorted({k for m in result.metrics.values() for k in m})
@@ -125,6 +126,19 @@ def metrics_markdown(result: RunResult) -> str:
     paper = result.scenario.paper
     if paper:
         text += ["", "## Published values", "", _table(["key", "value"], _flatten(paper))]
+    trips = result.safety.get("trips", [])
+    safe = result.safety.get("time_to_safe_s", {})
+    text += ["", "## Safety trips", ""]
+    text += (
+        [
+            _table(
+                ["time [s]", "joint", "reason", "to safe state [s]"],
+                [[t["time_s"], t["joint"], t["reason"], safe.get(t["joint"])] for t in trips],
+            )
+        ]
+        if trips
+        else ["none"]
+    )
     return "\n".join(text) + "\n"
 
 
