@@ -185,3 +185,16 @@ def test_run_prints_the_trips_and_writes_the_safety_section(tmp_path):
     proc = cli("run", "noload_elbow_140", "--headless", "--duration", "1", "--json", str(out))
     assert "safety: no trip" in proc.stdout
     assert json.loads(out.read_text())["safety"]["trips"] == []
+
+
+def test_the_fault_campaign_batch_ends_normally_and_names_each_trip(tmp_path):
+    files = [str(load_scenario(f"faults_{kind}")[1]) for kind in KINDS]
+    proc = cli("batch", *files, "--out", str(tmp_path), "--quiet", "--jobs", "1")
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads((tmp_path / "summary.json").read_text())
+    assert {r["scenario"]: r["trip"] for r in rows} == {
+        f"faults_{kind}": reason for kind, reason in EXPECTED_REASON.items()
+    }
+    assert all(r["time_to_safe_s"] is not None for r in rows)
+    for kind in KINDS:
+        assert f"{EXPECTED_REASON[kind]} at " in proc.stdout

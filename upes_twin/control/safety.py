@@ -23,6 +23,10 @@ set-point voltage is ramped from the controller's value at the trip to 0 V at
 set-point at 0 V with the chamber pressure no longer rising: the PMA is exhausting and adds no
 energy; the wearer's arm is lowered by the torsion spring and the wearer, not dropped. With no
 trip the supervisor only observes: the voltages pass unchanged.
+
+A fault is seen only through these checks: a slack cable or a dead load cell while the PMA law's
+force is within the tolerance (near 0 bar, at the start of a ramp) is found once the force it
+should read exceeds the tolerance, or by the stuck check.
 """
 
 from __future__ import annotations

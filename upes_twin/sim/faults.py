@@ -53,10 +53,12 @@ class _Fault(BaseModel):
         return value
 
     def window(self, dt: float, n: int) -> tuple[int, int]:
-        """First and one-past-last sample of the fault [-], within 0..n."""
-        k0 = min(round(self.start_s / dt), n)
-        k1 = n if self.duration_s is None else min(round((self.start_s + self.duration_s) / dt), n)
-        return k0, max(k1, k0 + 1)
+        """First and one-past-last sample of the fault [-], within 1..n (sample 0 is the state
+        before the first step: a fault at 0 s starts with sample 1)."""
+        k0 = min(max(round(self.start_s / dt), 1), n)
+        if self.duration_s is None:
+            return k0, n
+        return k0, min(max(round((self.start_s + self.duration_s) / dt), k0 + 1), n)
 
 
 class LoadCellDropout(_Fault):
@@ -147,8 +149,11 @@ class FaultInjector:
         self.n = n
         self.missed = missed
         self._k = 0  # the sample the twin's latest step produced
+        #: The sensor, link and supply faults: (first sample, one past the last, joint, fault).
         self._sensor: list[tuple[int, int, int, _Fault]] = []
+        #: (sample, call) pairs for the loop's ``at``: the cable's break and mend.
         self.scheduled: list[tuple[int, Callable[[], object]]] = []
+        #: Per fault (by id), the readings it holds: load cell [N] and encoder [rad].
         self._held: dict[int, tuple[float, float]] = {}
         #: The latest delivered readings: load cell [N] and encoder [rad], (2, 4).
         self._last = np.array([twin.sample[_FORCE], twin.sample[_ANGLE]])
@@ -183,7 +188,7 @@ class FaultInjector:
                 sample[_FORCE, j] = measured[j] = 0.0
             elif isinstance(fault, LoadCellStuck):
                 if k == k0:
-                    self._held[id(fault)] = (float(twin.sample[_FORCE, j]), 0.0)
+                    self._held[id(fault)] = (float(self._last[0, j]), float(self._last[1, j]))
                 sample[_FORCE, j] = measured[j] = self._held[id(fault)][0]
             elif isinstance(fault, LoadCellSpike):
                 if k == k0:
