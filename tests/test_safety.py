@@ -148,6 +148,16 @@ def test_a_chamber_pressure_over_the_rating_trips_as_the_pressure_limit():
     assert set(_trips_of(obs, args, sup)) <= set(REASONS)
 
 
+def test_a_rail_to_rail_set_point_switch_trips_as_the_voltage_rate_limit():
+    sup, obs, voltage, args = _supervisor()
+    voltage[:, 1] = 10.0
+    voltage[100:, 1] = 0.0  # 10 V in one sample: 2000 V/s, what a chattering controller does
+    assert _trips_of(obs, args, sup) == ["voltage_rate_limit"]
+    sup, obs, voltage, args = _supervisor()
+    voltage[100:, 1] = 9.0  # 4 V in one sample (800 V/s): a relay's switch, allowed
+    assert _trips_of(obs, args, sup) == []
+
+
 def test_a_negative_limit_in_the_params_file_is_one_line_exit_2(tmp_path):
     bad = tmp_path / "p.toml"
     bad.write_text("[safety]\nforce_max_n = -5.0\n")

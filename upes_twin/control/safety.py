@@ -124,11 +124,12 @@ class SafetyParams(BaseModel):
         "movements (about 10 rad/s at the elbow)",
     )
     voltage_rate_max_v_s: float = Field(
-        2000.0,
+        1500.0,
         gt=0,
         description="highest rate of change of a controller's set-point voltage [V/s]; source: "
-        "assumption: the full 0-10 V span in 5 ms (one sample) is the most a sane controller "
-        "output does; a faster change is a controller fault",
+        "assumption: above the fastest bundled controller output (902 V/s, IPSMC-LESO at the "
+        "elbow force jump), below a rail-to-rail switch in one sample (10 V in 5 ms = 2000 "
+        "V/s), what a chattering or failed controller does",
     )
     implausible_tol_n: float = Field(
         25.0,
