@@ -208,3 +208,22 @@ def test_the_fault_campaign_batch_ends_normally_and_names_each_trip(tmp_path):
     assert all(r["time_to_safe_s"] is not None for r in rows)
     for kind in KINDS:
         assert f"{EXPECTED_REASON[kind]} at " in proc.stdout
+
+
+def test_the_recording_marks_each_trip_on_the_timeline(tmp_path):
+    import rerun as rr
+
+    from upes_twin.viewer import save_run
+    from upes_twin.viewer.stream import TRIPS_PATH
+
+    scn, path = load_scenario("faults_load_cell_spike")
+    res = run(scn.model_copy(update={"duration_s": 8.2}), path)
+    rrd = save_run(res, tmp_path / "spike.rrd", scene=False)
+    rows = [
+        c.to_record_batch().to_pydict()
+        for c in rr.chunk.RrdReader(rrd).stream().filter(content=f"{TRIPS_PATH}/**")
+    ]
+    ((row,),) = [list(zip(r["sim_time"], r["TextLog:text"], strict=True)) for r in rows]
+    (trip,) = res.safety["trips"]
+    assert row[0].total_seconds() == pytest.approx(trip["time_s"])
+    assert row[1] == [f"{trip['joint']}: {trip['reason']} (protective stop)"]

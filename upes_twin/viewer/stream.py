@@ -70,8 +70,30 @@ def send_layout(rec: rr.RecordingStream, driven: list[str]) -> None:
 def log_info(
     result: RunResult, rec: rr.RecordingStream, names: Sequence[str] = tuple(INFO_DOCS)
 ) -> None:
-    """Log :func:`info_columns`, static."""
+    """Log :func:`info_columns`, static; with the metrics, the safety trips (:func:`log_trips`)."""
     log_static_columns(rec, info_columns(result, names))
+    if "metrics" in names:
+        log_trips(result, rec)
+
+
+#: Where the safety supervisor's trips are logged: one text-log row at each trip's time.
+TRIPS_PATH = "/safety/trips"
+
+
+def log_trips(result: RunResult, rec: rr.RecordingStream) -> None:
+    """The supervisor's trips as text-log rows on the timeline at their times [s] (marks in the
+    viewer's time panel); nothing without a trip."""
+    trips = result.safety.get("trips", [])
+    if not trips:
+        return
+    rec.send_columns(
+        TRIPS_PATH,
+        indexes=[rr.TimeColumn(TIMELINE, duration=[t["time_s"] for t in trips])],
+        columns=rr.TextLog.columns(
+            text=[f"{t['joint']}: {t['reason']} (protective stop)" for t in trips],
+            level=["ERROR"] * len(trips),
+        ),
+    )
 
 
 def _scene(result: RunResult, model: Any) -> SceneLogger:
