@@ -14,6 +14,7 @@ from upes_twin.control.safety import REASONS, SafetyParams, Supervisor, supervis
 from upes_twin.joints import JOINTS
 from upes_twin.params import TwinParams, with_overrides
 from upes_twin.plant.pma import make_pma, rest_lengths_m
+from upes_twin.plant.regulator import Regulator
 from upes_twin.sim.faults import KINDS
 from upes_twin.sim.scenario import bundled, expand_sweep, load_scenario, scenario_params
 from upes_twin.sim.simulation import run
@@ -27,6 +28,7 @@ EXPECTED_REASON = {
     "missed_samples": "watchdog_missed_sample",
     "cable_break": "force_implausible",
     "supply_loss": "supply_pressure_low",
+    "regulator_stuck": "pressure_implausible",
 }
 #: The spec's bound from the fault's start to the safe state [s].
 SAFE_WITHIN_S = 0.5
@@ -37,7 +39,11 @@ def test_every_fault_kind_has_a_bundled_campaign_scenario():
     assert {f"faults_{k}" for k in KINDS} <= set(bundled())
 
 
-@pytest.mark.parametrize("kind", KINDS)
+#: A stuck valve cannot be vented through itself: the protective stop has no second channel.
+UNSAFE = {"regulator_stuck"}
+
+
+@pytest.mark.parametrize("kind", sorted(set(KINDS) - UNSAFE))
 def test_fault_is_detected_and_the_joint_safe_within_half_a_second(kind):
     scn, path = load_scenario(f"faults_{kind}")
     fault = scn.faults[0]
@@ -58,6 +64,21 @@ def test_fault_is_detected_and_the_joint_safe_within_half_a_second(kind):
     assert after[-1] == 0.0
     # No drop: the arm is lowered slower than the supervisor's speed limit (true angle).
     assert res.safety["peak_speed_rad_s"][fault.joint] < res.params.safety.speed_max_rad_s
+
+
+def test_a_stuck_regulator_is_detected_and_reported_as_never_safe():
+    scn, path = load_scenario("faults_regulator_stuck")
+    fault = scn.faults[0]
+    res = run(scn.model_copy(update={"duration_s": fault.start_s + 1.5}), path)
+    assert np.all(np.isfinite(res.observation)) and np.all(np.isfinite(res.voltage))
+    (trip,) = res.safety["trips"]
+    assert trip["reason"] == "pressure_implausible"
+    assert fault.start_s < trip["time_s"] <= fault.start_s + 1.0  # measured: 0.71 s
+    # The set-point goes to 0 V, the valve holds its pressure: the joint is not safe.
+    j = JOINTS.index(fault.joint)
+    assert res.voltage[-1, j] == 0.0
+    assert res.series("pressure_bar")[-1, j] > 1.0
+    assert res.safety["time_to_safe_s"] == {fault.joint: None}
 
 
 def _no_fault_scenarios():
@@ -98,7 +119,9 @@ def test_the_supervisor_only_observes_until_a_trip():
 
 
 def _supervisor(**limits):
-    params = SafetyParams(**limits)
+    """A supervisor of the left elbow over synthetic samples; the pressure check is off (the
+    samples do not follow the regulator model)."""
+    params = SafetyParams(**{"pressure_tol_bar": 6.0, **limits})
     pma_params = TwinParams().pma
     pma = make_pma(pma_params, rest_lengths_m(pma_params))
     sup = Supervisor(params, pma.quadratic, pma_params.max_contraction, 0.005, ["left_elbow"])
@@ -107,8 +130,8 @@ def _supervisor(**limits):
     obs[:, 4:, :] = 1.0  # joint angle [rad], mid-range
     obs[:, 0, :] = np.arange(n)[:, None] % 2 * 0.5  # a live load cell: the code changes
     voltage = np.full((n, 4), 5.0)
-    supply = np.full(4, 6.3e5)
-    return sup, obs, voltage, sup.bind(obs, voltage, supply)
+    regulator = Regulator(TwinParams().regulator, 0.005, 1, 4)
+    return sup, obs, voltage, sup.bind(obs, voltage, regulator)
 
 
 def test_a_force_over_the_limit_trips_latches_and_ramps_the_set_point_down():
@@ -205,7 +228,8 @@ def test_the_fault_campaign_batch_ends_normally_and_names_each_trip(tmp_path):
     assert {r["scenario"]: r["trip"] for r in rows} == {
         f"faults_{kind}": reason for kind, reason in EXPECTED_REASON.items()
     }
-    assert all(r["time_to_safe_s"] is not None for r in rows)
+    never_safe = {f"faults_{kind}" for kind in UNSAFE}
+    assert all((r["time_to_safe_s"] is None) == (r["scenario"] in never_safe) for r in rows)
     for kind in KINDS:
         assert f"{EXPECTED_REASON[kind]} at " in proc.stdout
 

@@ -9,7 +9,8 @@ Per control sample, after the controllers and before the regulators, one compile
 - limits: measured cable force, chamber pressure, joint angle range, joint speed (encoder
   difference) and the controller's voltage rate of change;
 - plausibility: the measured force against the PMA law at the measured pressure and contraction
-  (beyond an absolute plus relative tolerance for ``implausible_samples`` samples in a row), a
+  (beyond an absolute plus relative tolerance for ``implausible_samples`` samples in a row), the
+  chamber pressure against the regulator model's response to the set-points (the same count), a
   load cell that does not change for ``stuck_samples`` samples (the chain's noise, about 1 LSB rms,
   changes a live reading nearly every sample), a single-sample outlier that no physical force
   makes (a spike: beyond ``spike_n`` into a sample and back out of it, seen one sample late), an
@@ -20,9 +21,11 @@ Per control sample, after the controllers and before the regulators, one compile
 A trip is latched and named (:data:`REASONS`). The tripped joint's protective stop: its
 set-point voltage is ramped from the controller's value at the trip to 0 V at
 ``stop_ramp_v_per_s`` (whatever the controller asks from then on). The safe state is the
-set-point at 0 V with the chamber pressure no longer rising: the PMA is exhausting and adds no
-energy; the wearer's arm is lowered by the torsion spring and the wearer, not dropped. With no
-trip the supervisor only observes: the voltages pass unchanged.
+set-point at 0 V with the chamber empty or exhausting as the regulator model says it does: the
+PMA adds no energy and its force decays at the valve's own rate, so the wearer's arm is lowered
+by the torsion spring and the wearer, not dropped. A valve that does not follow (a stuck
+regulator) never makes its joint safe: the stop has no second channel (a dump valve) to vent
+the chamber. With no trip the supervisor only observes: the voltages pass unchanged.
 
 A fault is seen only through these checks: a slack cable or a dead load cell while the PMA law's
 force is within the tolerance (near 0 bar, at the start of a ramp) is found once the force it
@@ -40,6 +43,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from upes_twin.joints import JOINTS
 from upes_twin.plant.jit import kernel
 from upes_twin.plant.pma import area_and_slope
+from upes_twin.plant.regulator import Regulator, advance_joint
 from upes_twin.units import PA_PER_BAR
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
@@ -53,6 +57,7 @@ REASONS = (
     "load_cell_spike",
     "load_cell_stuck",
     "force_implausible",
+    "pressure_implausible",
     "encoder_implausible",
     "force_limit",
     "pressure_limit",
@@ -61,6 +66,42 @@ REASONS = (
     "speed_limit",
     "voltage_rate_limit",
 )
+(
+    _WATCHDOG,
+    _SPIKE,
+    _STUCK,
+    _FORCE_IMPLAUSIBLE,
+    _PRESSURE_IMPLAUSIBLE,
+    _ENCODER,
+    _FORCE,
+    _PRESSURE,
+    _SUPPLY,
+    _ANGLE,
+    _SPEED,
+    _VOLTAGE_RATE,
+) = range(1, len(REASONS))
+#: Rows of the limits array (per joint): the checks' limits in SI units.
+(
+    _L_FORCE,
+    _L_PRESSURE,
+    _L_ANGLE_MIN,
+    _L_ANGLE_MAX,
+    _L_SPEED,
+    _L_VOLTAGE_RATE,
+    _L_TOL,
+    _L_TOL_REL,
+    _L_SPIKE,
+    _L_ENCODER_RATE,
+    _L_SUPPLY,
+    _L_PRESSURE_TOL,
+    _L_EMPTY,
+) = range(13)
+#: Rows of the integer state (per joint): trip reason, trip sample, safe sample (-1 before),
+#: run lengths of the stuck, force and pressure checks, missed samples in a row (the link's).
+_S_REASON, _S_TRIP, _S_SAFE, _S_STUCK, _S_FORCE_RUN, _S_PRESSURE_RUN, _S_MISSED = range(7)
+#: Rows of the float state (per joint): predicted pressure [Pa] and its rate [Pa/s], the
+#: set-point at the trip [V].
+_F_P, _F_RATE, _F_V_TRIP = range(3)
 
 
 class SafetyParams(BaseModel):
@@ -153,6 +194,22 @@ class SafetyParams(BaseModel):
         description="samples in a row beyond the tolerance before a trip [-] (10 = 50 ms); "
         "source: assumption: longer than the felt pressure's hysteresis transient of a jump",
     )
+    pressure_tol_bar: float = Field(
+        0.3,
+        gt=0,
+        le=6,
+        description="tolerance of the chamber pressure against the regulator model's response "
+        "to the set-points [bar] (for implausible_samples in a row); source: assumption: 5 % of "
+        "the 6 bar span, several times a proportional regulator's accuracy (about 1 % of full "
+        "scale); the bundled runs follow the model within 1e-9 bar",
+    )
+    empty_pressure_bar: float = Field(
+        0.05,
+        gt=0,
+        le=1,
+        description="chamber pressure counted as empty for the safe state [bar]; source: "
+        "assumption: at 0.05 bar the DMSP-20 pulls below 7 N (1.4e-3 m^2 effective area)",
+    )
     stuck_samples: int = Field(
         30,
         ge=2,
@@ -212,79 +269,95 @@ def supervise(
     inv_dt: float,
     ramp_v_per_sample: float,
     supply_pa: FArray,
+    upper_pa: FArray,
+    transition: FArray,
+    substeps: int,
     state: IArray,
+    fstate: FArray,
 ) -> int:
     """Check sample k of the loop's arrays; override the set-points of tripped joints.
 
     ``obs`` (n, 6, 4) the loop's observation (rows of :data:`upes_twin.plant.twin.OBSERVATION`),
     ``voltage`` (n, 4) [V] the controllers' set-points, changed in place for tripped joints;
-    ``watched`` (4,) 1 for a supervised joint; ``limits`` (12, 4): force [N], pressure [Pa],
-    angle min and max [rad], speed [rad/s], voltage rate [V/s], tolerance [N] and relative [-],
-    spike [N], encoder rate [rad/s], set-point at the trip [V], lowest supply [Pa];
-    ``supply_pa`` (4,) the regulators' supply pressure [Pa, gauge]; ``counts`` (3,): the
-    implausible, stuck and watchdog sample counts; ``state`` (6, 4) int: reason, trip sample,
-    safe sample (-1 before), stuck and implausible run lengths, missed samples in a row (set by
-    the communication link). Returns the number of joints in protective stop.
+    ``watched`` (4,) 1 for a supervised joint; ``limits`` (13, 4) the ``_L_*`` rows [SI];
+    ``counts`` (3,): the implausible, stuck and watchdog sample counts; the PMA law
+    ``quadratic`` (4, 3) [m^2] with ``max_contraction`` [-]; the regulators' supply and highest
+    output pressures [Pa], one-substep ``transition`` and ``substeps`` (the regulator model of
+    :func:`upes_twin.plant.regulator.advance_joint`, which predicts the chamber pressure);
+    ``state`` (7, 4) int (``_S_*`` rows) and ``fstate`` (3, 4) float (``_F_*`` rows), changed in
+    place. Returns the number of joints in protective stop.
     """
     stopped = 0
     for j in range(watched.shape[0]):
         if watched[j] == 0:
             continue
-        if state[0, j] == 0:
+        p = obs[k, 2, j] * PA_PER_BAR
+        if k == 0:
+            fstate[_F_P, j], fstate[_F_RATE, j] = p, 0.0
+        if state[_S_REASON, j] == 0:
             f = obs[k, 0, j]
-            p = obs[k, 2, j] * PA_PER_BAR
             theta = obs[k, 5, j]
             reason = 0
-            if state[5, j] >= counts[2]:
-                reason = 1
+            if state[_S_MISSED, j] >= counts[2]:
+                reason = _WATCHDOG
+            speed = 0.0
+            rate = 0.0
             if k > 0:
                 df = f - obs[k - 1, 0, j]
-                if reason == 0 and k > 1 and abs(df) > limits[8, j]:
+                if reason == 0 and k > 1 and abs(df) > limits[_L_SPIKE, j]:
                     # A spike: a jump beyond the limit into sample k-1 and back out of it.
                     before = obs[k - 1, 0, j] - obs[k - 2, 0, j]
-                    if abs(before) > limits[8, j] and before * df < 0.0:
-                        reason = 2
-                state[3, j] = state[3, j] + 1 if df == 0.0 else 0
-                if reason == 0 and state[3, j] >= counts[1]:
-                    reason = 3
+                    if abs(before) > limits[_L_SPIKE, j] and before * df < 0.0:
+                        reason = _SPIKE
+                state[_S_STUCK, j] = state[_S_STUCK, j] + 1 if df == 0.0 else 0
+                if reason == 0 and state[_S_STUCK, j] >= counts[1]:
+                    reason = _STUCK
+                speed = abs(theta - obs[k - 1, 5, j]) * inv_dt
+                rate = abs(voltage[k, j] - voltage[k - 1, j]) * inv_dt
             area, _ = area_and_slope(
                 quadratic[j, 0], quadratic[j, 1], quadratic[j, 2], max_contraction, obs[k, 3, j]
             )
             model = p * area
-            if abs(f - model) > limits[6, j] + limits[7, j] * model:
-                state[4, j] += 1
-            else:
-                state[4, j] = 0
-            if reason == 0 and state[4, j] >= counts[0]:
-                reason = 4
-            speed = 0.0
-            if k > 0:
-                speed = abs(theta - obs[k - 1, 5, j]) * inv_dt
-                if reason == 0 and speed > limits[9, j]:
-                    reason = 5
-            if reason == 0 and f > limits[0, j]:
-                reason = 6
-            if reason == 0 and p > limits[1, j]:
-                reason = 7
-            if reason == 0 and supply_pa[j] < limits[11, j]:
-                reason = 8
-            if reason == 0 and not limits[2, j] <= theta <= limits[3, j]:
-                reason = 9
-            if reason == 0 and speed > limits[4, j]:
-                reason = 10
-            rate = abs(voltage[k, j] - voltage[k - 1, j]) * inv_dt if k > 0 else 0.0
-            if reason == 0 and rate > limits[5, j]:
-                reason = 11
-            if reason == 0:
-                continue
-            state[0, j] = reason
-            state[1, j] = k
-            limits[10, j] = voltage[k - 1, j] if k > 0 else 0.0
-        stopped += 1
-        v = limits[10, j] - ramp_v_per_sample * (k - state[1, j])
-        voltage[k, j] = v if v > 0.0 else 0.0
-        if state[2, j] < 0 and voltage[k, j] == 0.0 and k > 0 and obs[k, 2, j] <= obs[k - 1, 2, j]:
-            state[2, j] = k
+            off = abs(f - model) > limits[_L_TOL, j] + limits[_L_TOL_REL, j] * model
+            state[_S_FORCE_RUN, j] = state[_S_FORCE_RUN, j] + 1 if off else 0
+            if reason == 0 and state[_S_FORCE_RUN, j] >= counts[0]:
+                reason = _FORCE_IMPLAUSIBLE
+            off = abs(p - fstate[_F_P, j]) > limits[_L_PRESSURE_TOL, j]
+            state[_S_PRESSURE_RUN, j] = state[_S_PRESSURE_RUN, j] + 1 if off else 0
+            if reason == 0 and state[_S_PRESSURE_RUN, j] >= counts[0]:
+                reason = _PRESSURE_IMPLAUSIBLE
+            if reason == 0 and speed > limits[_L_ENCODER_RATE, j]:
+                reason = _ENCODER
+            if reason == 0 and f > limits[_L_FORCE, j]:
+                reason = _FORCE
+            if reason == 0 and p > limits[_L_PRESSURE, j]:
+                reason = _PRESSURE
+            if reason == 0 and supply_pa[j] < limits[_L_SUPPLY, j]:
+                reason = _SUPPLY
+            if reason == 0 and not limits[_L_ANGLE_MIN, j] <= theta <= limits[_L_ANGLE_MAX, j]:
+                reason = _ANGLE
+            if reason == 0 and speed > limits[_L_SPEED, j]:
+                reason = _SPEED
+            if reason == 0 and rate > limits[_L_VOLTAGE_RATE, j]:
+                reason = _VOLTAGE_RATE
+            if reason != 0:
+                state[_S_REASON, j] = reason
+                state[_S_TRIP, j] = k
+                fstate[_F_V_TRIP, j] = voltage[k - 1, j] if k > 0 else 0.0
+        if state[_S_REASON, j] != 0:
+            stopped += 1
+            v = fstate[_F_V_TRIP, j] - ramp_v_per_sample * (k - state[_S_TRIP, j])
+            voltage[k, j] = v if v > 0.0 else 0.0
+            # Safe: the set-point at 0 V and the chamber empty or exhausting as the regulator
+            # model says it does (a valve that does not follow never makes the joint safe).
+            if state[_S_SAFE, j] < 0 and voltage[k, j] == 0.0:
+                empty = p <= limits[_L_EMPTY, j]
+                if empty or abs(p - fstate[_F_P, j]) <= limits[_L_PRESSURE_TOL, j]:
+                    state[_S_SAFE, j] = k
+        # The regulator model's pressure at the next sample, for this sample's set-point.
+        fstate[_F_P, j], fstate[_F_RATE, j] = advance_joint(
+            fstate[_F_P, j], fstate[_F_RATE, j], upper_pa[j], voltage[k, j], transition, substeps
+        )
     return stopped
 
 
@@ -320,25 +393,27 @@ class Supervisor:
             params.implausible_tol_rel,
             params.spike_n,
             params.encoder_rate_max_rad_s,
-            0.0,
             params.supply_min_bar * PA_PER_BAR,
+            params.pressure_tol_bar * PA_PER_BAR,
+            params.empty_pressure_bar * PA_PER_BAR,
         )
         self.limits = np.array([np.broadcast_to(r, (n,)) for r in rows], dtype=float)
         self.counts = np.array(
             [params.implausible_samples, params.stuck_samples, params.watchdog_missed_samples],
             np.int64,
         )
-        self.state = np.zeros((6, n), np.int64)
-        self.state[2] = -1
+        self.state = np.zeros((7, n), np.int64)
+        self.state[_S_SAFE] = -1
+        self.fstate = np.zeros((3, n))
         #: Missed samples in a row per joint, (4,): set by the communication link (a fault).
-        self.missed = self.state[5]
+        self.missed = self.state[_S_MISSED]
         self._quadratic = np.ascontiguousarray(quadratic, dtype=float)
         self._emax = float(max_contraction)
         self._ramp = params.stop_ramp_v_per_s * dt
 
-    def bind(self, observation: FArray, voltage: FArray, supply_pa: FArray) -> tuple:
-        """The arguments of :func:`supervise` after k, for the loop's arrays and the regulators'
-        live supply pressures [Pa]."""
+    def bind(self, observation: FArray, voltage: FArray, regulator: Regulator) -> tuple:
+        """The arguments of :func:`supervise` after k, for the loop's arrays and the twin's
+        regulators (their live supply and highest output pressures, their model)."""
         return (
             observation,
             voltage,
@@ -349,26 +424,30 @@ class Supervisor:
             self._emax,
             1.0 / self.dt,
             self._ramp,
-            supply_pa,
+            regulator.supply_pa,
+            regulator.upper_pa,
+            regulator.transition,
+            regulator.n_substeps,
             self.state,
+            self.fstate,
         )
 
     def trips(self) -> list[dict[str, object]]:
         """The latched trips: time [s], joint, reason, in JOINTS order."""
         return [
             {
-                "time_s": float(self.state[1, j] * self.dt),
+                "time_s": float(self.state[_S_TRIP, j] * self.dt),
                 "joint": JOINTS[j],
-                "reason": REASONS[self.state[0, j]],
+                "reason": REASONS[self.state[_S_REASON, j]],
             }
             for j in range(len(JOINTS))
-            if self.state[0, j]
+            if self.state[_S_REASON, j]
         ]
 
     def time_to_safe_s(self) -> dict[str, float | None]:
         """Per tripped joint, seconds from the trip to the safe state (None: not reached)."""
         out: dict[str, float | None] = {}
-        for j in np.flatnonzero(self.state[0]):
-            safe = self.state[2, j]
-            out[JOINTS[j]] = None if safe < 0 else float((safe - self.state[1, j]) * self.dt)
+        for j in np.flatnonzero(self.state[_S_REASON]):
+            safe, trip = self.state[_S_SAFE, j], self.state[_S_TRIP, j]
+            out[JOINTS[j]] = None if safe < 0 else float((safe - trip) * self.dt)
         return out

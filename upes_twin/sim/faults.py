@@ -13,10 +13,12 @@ holds its last value), ``load_cell_spike`` (one sample off by ``error_N``), ``en
 absolute encoder's serial line reads all zeros: 0 rad), ``missed_samples`` (the controller gets
 no new sample: the readings hold and the sequence number does not advance), ``cable_break`` (the
 cable goes slack: the PMA pulls on nothing), ``supply_loss`` (compressor off: the regulator's
-inlet pressure decays with ``decay_s``).
+inlet pressure decays with ``decay_s``), ``regulator_stuck`` (the valve ignores its input: it
+holds the set-point it had when it stuck).
 
-The sensor and link faults change the twin's new sample after each step (a Python hook, only in
-runs with faults); the cable and the supply are changed by calls scheduled at the start and end.
+The sensor, link and supply faults change the twin after each step, the regulator fault the
+voltages that reach the valves before it (Python hooks, only in runs with faults); the cable is
+broken and mended by calls scheduled at the start and end.
 """
 
 from __future__ import annotations
@@ -113,6 +115,13 @@ class SupplyLoss(_Fault):
     )
 
 
+class RegulatorStuck(_Fault):
+    """The proportional valve ignores its input: it holds the set-point of its first faulty
+    sample (a stuck spool or a dead set-point input)."""
+
+    kind: Literal["regulator_stuck"]
+
+
 Fault = Annotated[
     LoadCellDropout
     | LoadCellStuck
@@ -120,7 +129,8 @@ Fault = Annotated[
     | EncoderLoss
     | MissedSamples
     | CableBreak
-    | SupplyLoss,
+    | SupplyLoss
+    | RegulatorStuck,
     Field(discriminator="kind"),
 ]
 #: Fault kinds in the order the scenario file documents them.
@@ -132,6 +142,7 @@ KINDS = (
     "missed_samples",
     "cable_break",
     "supply_loss",
+    "regulator_stuck",
 )
 _FORCE, _ANGLE = 0, 5  # rows of the twin's sample: load cell [N], encoder [rad]
 #: Lowest inlet pressure the decay reaches [bar]: the regulator's own check wants > 0.
@@ -151,6 +162,8 @@ class FaultInjector:
         self._k = 0  # the sample the twin's latest step produced
         #: The sensor, link and supply faults: (first sample, one past the last, joint, fault).
         self._sensor: list[tuple[int, int, int, _Fault]] = []
+        #: The regulator faults, as ``_sensor``.
+        self._valves: list[tuple[int, int, int, _Fault]] = []
         #: (sample, call) pairs for the loop's ``at``: the cable's break and mend.
         self.scheduled: list[tuple[int, Callable[[], object]]] = []
         #: Per fault (by id), the readings it holds: load cell [N] and encoder [rad].
@@ -160,7 +173,9 @@ class FaultInjector:
         for fault in faults:
             k0, k1 = fault.window(twin.dt, n)
             j = JOINTS.index(fault.joint)
-            if isinstance(fault, CableBreak):
+            if isinstance(fault, RegulatorStuck):
+                self._valves.append((k0, k1, j, fault))
+            elif isinstance(fault, CableBreak):
                 a = int(twin.index.pma_actuator_id[j])
                 top = float(twin.model.actuator_forcerange[a, 1])
                 # Mended at the end (after the last sample at the latest): the model is as built.
@@ -169,6 +184,14 @@ class FaultInjector:
             else:
                 self._sensor.append((k0, k1, j, fault))
         self.after_step = (self._after_step,) if self._sensor else ()
+        self.before_step = (self._before_step,) if self._valves else ()
+
+    def _before_step(self, k: int, u: list[float]) -> None:
+        for k0, k1, j, fault in self._valves:
+            if k0 <= k < k1:
+                if k == k0:
+                    self._held[id(fault)] = (u[j], 0.0)
+                u[j] = self._held[id(fault)][0]
 
     def _force_top(self, actuator: int, top: float) -> None:
         self.twin.model.actuator_forcerange[actuator, 1] = top

@@ -10,7 +10,8 @@ Per control sample k (time t_k = k dt):
    ``signals[joint][k]`` (when recorded); the voltages into ``voltage[k]``;
 4. the safety supervisor (if given) checks sample k and replaces the set-points of the joints
    in protective stop (:mod:`upes_twin.control.safety`, one compiled call);
-5. the per-sample hooks ``each_sample(k)`` (e.g. the wearer's torque);
+5. the per-sample hooks ``each_sample(k)`` (e.g. the wearer's torque), then ``before_step(k,
+   u)`` (an injected regulator fault: what the valves do with the set-points);
 6. the twin steps with the voltages held (not after the last sample), then the air supply books
    the new state and returns the regulators' supply pressure [bar] (``supply``), then the
    ``after_step`` hooks change the new sample (injected sensor and link faults).
@@ -114,14 +115,16 @@ class ClosedLoop:
         supply: SupplyHook | None = None,
         at: Iterable[tuple[int, Callable[[], object]]] = (),
         supervisor: Supervisor | None = None,
+        before_step: Iterable[Callable[[int, list[float]], object]] = (),
         after_step: Iterable[Callable[[], object]] = (),
     ) -> None:
         """Run every sample once (module docstring for the order within a sample).
 
         ``each_sample``: called with k after the controllers of sample k. ``supply``: called
         before the first sample and after each step (see SupplyHook). ``supervisor``: checks
-        each sample and may replace its voltages. ``after_step``: called after each step and
-        the supply, before the new sample is read.
+        each sample and may replace its voltages. ``before_step``: called with k and the
+        voltages about to be held (a list it may change: what reaches the regulators).
+        ``after_step``: called after each step and the supply, before the new sample is read.
         ``at``: (k, fn) pairs, fn() called before sample k (k = samples: after the last one),
         in the given order within a sample.
         """
@@ -153,7 +156,7 @@ class ClosedLoop:
                 )
             )
         names = {JOINTS.index(d.joint): d.name for d in self.drives}
-        hooks = tuple(each_sample)
+        hooks, before = tuple(each_sample), tuple(before_step)
         after: tuple[Callable[[], object], ...] = ()
         if supply is not None:
             set_supply, chamber_pa = twin.set_supply_bar, twin.chamber_pressure_pa
@@ -164,7 +167,7 @@ class ClosedLoop:
         obs, voltage, sample, times = self.observation, self.voltage, twin.sample, self.t.tolist()
         step = twin.step
         u = [0.0] * len(JOINTS)
-        check = supervisor.bind(obs, voltage, twin.regulator.supply_pa) if supervisor else None
+        check = supervisor.bind(obs, voltage, twin.regulator) if supervisor else None
         for k0, k1 in zip(bounds, bounds[1:], strict=False):
             for fn in calls.get(k0, ()):
                 fn()
@@ -185,6 +188,8 @@ class ClosedLoop:
                     u[:] = voltage[k].tolist()
                 for hook in hooks:
                     hook(k)
+                for valve in before:
+                    valve(k, u)
                 step(u)
                 for hook in after:
                     hook()

@@ -182,6 +182,7 @@ def run(
     loop.run(
         at=at + _disturbances(scn, twin, n) + faults.scheduled,
         supervisor=supervisor,
+        before_step=faults.before_step,
         after_step=faults.after_step,
     )
     result.metrics = compute_metrics(result)
