@@ -1,0 +1,453 @@
+"""The safety supervisor: per-joint limits, plausibility checks, a watchdog and a protective stop,
+between the controllers and the regulators (ISO 13482's protective functions for a wearable
+robot: limits on force, speed and range, a protective stop, detection of sensor and
+communication faults).
+
+Per control sample, after the controllers and before the regulators, one compiled call
+(:func:`supervise`) checks every supervised joint against the sample the controllers just read:
+
+- limits: measured cable force, chamber pressure, joint angle range, joint speed (encoder
+  difference) and the controller's voltage rate of change;
+- plausibility: the measured force against the PMA law at the measured pressure and contraction
+  (beyond an absolute plus relative tolerance for ``implausible_samples`` samples in a row), the
+  chamber pressure against the regulator model's response to the set-points (the same count), a
+  load cell that does not change for ``stuck_samples`` samples (the chain's noise, about 1 LSB rms,
+  changes a live reading nearly every sample), a single-sample outlier that no physical force
+  makes (a spike: beyond ``spike_n`` into a sample and back out of it, seen one sample late), an
+  encoder that jumps faster than any joint turns;
+- a watchdog: a sample that brings no new sequence number (a missed sample) is a communication
+  fault.
+
+A trip is latched and named (:data:`REASONS`). The tripped joint's protective stop: its
+set-point voltage is ramped from the controller's value at the trip to 0 V at
+``stop_ramp_v_per_s`` (whatever the controller asks from then on). The safe state is the
+set-point at 0 V with the chamber empty or exhausting as the regulator model says it does: the
+PMA adds no energy and its force decays at the valve's own rate, so the wearer's arm is lowered
+by the torsion spring and the wearer, not dropped. A valve that does not follow (a stuck
+regulator) never makes its joint safe: the stop has no second channel (a dump valve) to vent
+the chamber. With no trip the supervisor only observes: the voltages pass unchanged.
+
+A fault is seen only through these checks: a slack cable or a dead load cell while the PMA law's
+force is within the tolerance (near 0 bar, at the start of a ramp) is found once the force it
+should read exceeds the tolerance, or by the stuck check.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field
+
+from upes_twin.joints import JOINTS
+from upes_twin.plant.jit import kernel
+from upes_twin.plant.pma import area_and_slope
+from upes_twin.plant.regulator import Regulator, advance_joint
+from upes_twin.units import PA_PER_BAR
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+FArray = NDArray[np.float64]
+IArray = NDArray[np.int64]
+
+#: Trip reasons by code (code 0: no trip), in the order the checks are made within a sample.
+REASONS = (
+    "",
+    "watchdog_missed_sample",
+    "load_cell_spike",
+    "load_cell_stuck",
+    "force_implausible",
+    "pressure_implausible",
+    "encoder_implausible",
+    "force_limit",
+    "pressure_limit",
+    "supply_pressure_low",
+    "angle_limit",
+    "speed_limit",
+    "voltage_rate_limit",
+)
+(
+    _WATCHDOG,
+    _SPIKE,
+    _STUCK,
+    _FORCE_IMPLAUSIBLE,
+    _PRESSURE_IMPLAUSIBLE,
+    _ENCODER,
+    _FORCE,
+    _PRESSURE,
+    _SUPPLY,
+    _ANGLE,
+    _SPEED,
+    _VOLTAGE_RATE,
+) = range(1, len(REASONS))
+#: Rows of the limits array (per joint): the checks' limits in SI units.
+(
+    _L_FORCE,
+    _L_PRESSURE,
+    _L_ANGLE_MIN,
+    _L_ANGLE_MAX,
+    _L_SPEED,
+    _L_VOLTAGE_RATE,
+    _L_TOL,
+    _L_TOL_REL,
+    _L_SPIKE,
+    _L_ENCODER_RATE,
+    _L_SUPPLY,
+    _L_PRESSURE_TOL,
+    _L_EMPTY,
+) = range(13)
+#: Rows of the integer state (per joint): trip reason, trip sample, safe sample (-1 before),
+#: run lengths of the stuck, force and pressure checks, missed samples in a row (the link's).
+_S_REASON, _S_TRIP, _S_SAFE, _S_STUCK, _S_FORCE_RUN, _S_PRESSURE_RUN, _S_MISSED = range(7)
+#: Rows of the float state (per joint): predicted pressure [Pa] and its rate [Pa/s], the
+#: set-point at the trip [V].
+_F_P, _F_RATE, _F_V_TRIP = range(3)
+
+
+class SafetyParams(BaseModel):
+    """Safety supervisor: limits, plausibility tolerances, watchdog and protective stop."""
+
+    model_config = _STRICT
+    enabled: bool = Field(True, description="supervise the driven joints [-]; source: ISO 13482")
+    force_max_n: float = Field(
+        300.0,
+        gt=0,
+        le=980.665,
+        description="highest measured cable force [N]; source: paper Sec. 5 (260 N, the largest "
+        "assist force) plus 15 % for tracking overshoot (the bundled runs stay within 5 N of "
+        "their reference); below the MLT-100's 980.7 N rating (paper Table 2)",
+    )
+    pressure_max_bar: float = Field(
+        6.0,
+        gt=0,
+        le=10,
+        description="highest chamber pressure [bar, gauge]; source: FESTO DMSP-20 rating 0-6 bar "
+        "(paper Table 2); tripped only above it",
+    )
+    supply_min_bar: float = Field(
+        4.0,
+        ge=0,
+        le=10,
+        description="lowest supply pressure at the regulators' inlet [bar, gauge] (a pressure "
+        "switch on the supply line); source: assumption: above the 3.1 bar that the 260 N "
+        "elbow assist needs (bundled runs), below the 6.3 bar line; under it the assist the "
+        "controller asks for may not be delivered",
+    )
+    shoulder_max_deg: float = Field(
+        150.0,
+        gt=0,
+        le=180,
+        description="highest shoulder flexion [deg]; source: the model's joint range "
+        "(models/upes/arm.xml, 0-150 deg)",
+    )
+    elbow_max_deg: float = Field(
+        145.0,
+        gt=0,
+        le=180,
+        description="highest elbow flexion [deg]; source: the model's joint range "
+        "(models/upes/arm.xml, 0-145 deg)",
+    )
+    angle_min_deg: float = Field(
+        -2.0,
+        ge=-30,
+        le=0,
+        description="lowest joint angle [deg]; source: assumption: the rest stop is at 0 deg "
+        "(model's joint range); 2 deg below it is more than the stop's soft-contact penetration "
+        "and one encoder count (0.09 deg), so only a displaced or failed encoder reads it",
+    )
+    speed_max_rad_s: float = Field(
+        3.0,
+        gt=0,
+        le=50,
+        description="highest joint speed from the encoder difference [rad/s]; source: "
+        "assumption: an assisting device moves the arm at walking-pace arm speeds (about 1 "
+        "rad/s); 3 rad/s is over twice the fastest bundled run and below voluntary fast "
+        "movements (about 10 rad/s at the elbow)",
+    )
+    voltage_rate_max_v_s: float = Field(
+        1500.0,
+        gt=0,
+        description="highest rate of change of a controller's set-point voltage [V/s]; source: "
+        "assumption: above the fastest bundled controller output (902 V/s, IPSMC-LESO at the "
+        "elbow force jump), below a rail-to-rail switch in one sample (10 V in 5 ms = 2000 "
+        "V/s), what a chattering or failed controller does",
+    )
+    implausible_tol_n: float = Field(
+        25.0,
+        gt=0,
+        le=500,
+        description="absolute tolerance of measured force against the PMA law [N]; source: "
+        "assumption: above the largest deviation in the bundled runs (18.6 N at the shoulder: "
+        "hysteresis, area drift, load-cell offset and noise)",
+    )
+    implausible_tol_rel: float = Field(
+        0.25,
+        ge=0,
+        le=5,
+        description="relative tolerance of measured force against the PMA law [-], added to the "
+        "absolute one; source: assumption: the PMA area drift and hysteresis are below 10 %",
+    )
+    implausible_samples: int = Field(
+        10,
+        ge=1,
+        le=1000,
+        description="samples in a row beyond the tolerance before a trip [-] (10 = 50 ms); "
+        "source: assumption: longer than the felt pressure's hysteresis transient of a jump",
+    )
+    pressure_tol_bar: float = Field(
+        0.3,
+        gt=0,
+        le=6,
+        description="tolerance of the chamber pressure against the regulator model's response "
+        "to the set-points [bar] (for implausible_samples in a row); source: assumption: 5 % of "
+        "the 6 bar span, several times a proportional regulator's accuracy (about 1 % of full "
+        "scale); the bundled runs follow the model within 1e-9 bar",
+    )
+    empty_pressure_bar: float = Field(
+        0.05,
+        gt=0,
+        le=1,
+        description="chamber pressure counted as empty for the safe state [bar]; source: "
+        "assumption: at 0.05 bar the DMSP-20 pulls below 7 N (1.4e-3 m^2 effective area)",
+    )
+    stuck_samples: int = Field(
+        30,
+        ge=2,
+        le=10000,
+        description="samples in a row with the same load-cell code before a trip [-] (30 = "
+        "0.15 s); source: assumption: with the chain's noise of about 1 LSB rms a live reading "
+        "repeats with probability < 0.4 per sample (the bundled runs: at most 12 in a row), so "
+        "30 repeats happen < 1e-11 per sample",
+    )
+    spike_n: float = Field(
+        60.0,
+        gt=0,
+        le=1000,
+        description="largest change of the measured force into and out of one sample [N] (a "
+        "spike: both, in opposite directions); source: "
+        "assumption: the regulator's lag (wn = 3.5 rad/s) limits the pressure rate to about "
+        "1 MPa/s, about 7 N per sample at 1.4e-3 m^2; 60 N leaves room for a bump on the arm",
+    )
+    encoder_rate_max_rad_s: float = Field(
+        30.0,
+        gt=0,
+        le=1000,
+        description="largest encoder change in one sample as a rate [rad/s]; source: assumption: "
+        "above the fastest human elbow motions (about 20 rad/s in throwing), so only a failed "
+        "encoder reads it",
+    )
+    watchdog_missed_samples: int = Field(
+        1,
+        ge=1,
+        le=100,
+        description="samples in a row without a new sample before a trip [-]; source: a missed "
+        "sample is a communication fault (ISO 13482's detection of communication faults)",
+    )
+    stop_ramp_v_per_s: float = Field(
+        40.0,
+        gt=0,
+        le=1e6,
+        description="rate of the protective stop's set-point ramp to 0 V [V/s] (10 V in 0.25 s); "
+        "source: assumption: not a step, so the chamber empties through the regulator's "
+        "pressure loop (here its lag, wn = 3.5 rad/s, sets the fall: the 4 kg elbow lowers at "
+        "<= 0.27 rad/s with any rate from 10 V/s to a step) and the wearer takes up the load "
+        "over a reaction time (about 0.2 s) even with a faster valve; fast enough that the "
+        "set-point is 0 V within 0.25 s of a trip",
+    )
+
+
+@kernel
+def supervise(
+    k: int,
+    obs: FArray,
+    voltage: FArray,
+    watched: IArray,
+    limits: FArray,
+    counts: IArray,
+    quadratic: FArray,
+    max_contraction: float,
+    inv_dt: float,
+    ramp_v_per_sample: float,
+    supply_pa: FArray,
+    upper_pa: FArray,
+    transition: FArray,
+    substeps: int,
+    state: IArray,
+    fstate: FArray,
+) -> int:
+    """Check sample k of the loop's arrays; override the set-points of tripped joints.
+
+    ``obs`` (n, 6, 4) the loop's observation (rows of :data:`upes_twin.plant.twin.OBSERVATION`),
+    ``voltage`` (n, 4) [V] the controllers' set-points, changed in place for tripped joints;
+    ``watched`` (4,) 1 for a supervised joint; ``limits`` (13, 4) the ``_L_*`` rows [SI];
+    ``counts`` (3,): the implausible, stuck and watchdog sample counts; the PMA law
+    ``quadratic`` (4, 3) [m^2] with ``max_contraction`` [-]; the regulators' supply and highest
+    output pressures [Pa], one-substep ``transition`` and ``substeps`` (the regulator model of
+    :func:`upes_twin.plant.regulator.advance_joint`, which predicts the chamber pressure);
+    ``state`` (7, 4) int (``_S_*`` rows) and ``fstate`` (3, 4) float (``_F_*`` rows), changed in
+    place. Returns the number of joints in protective stop.
+    """
+    stopped = 0
+    for j in range(watched.shape[0]):
+        if watched[j] == 0:
+            continue
+        p = obs[k, 2, j] * PA_PER_BAR
+        if k == 0:
+            fstate[_F_P, j], fstate[_F_RATE, j] = p, 0.0
+        if state[_S_REASON, j] == 0:
+            f = obs[k, 0, j]
+            theta = obs[k, 5, j]
+            reason = 0
+            if state[_S_MISSED, j] >= counts[2]:
+                reason = _WATCHDOG
+            speed = 0.0
+            rate = 0.0
+            if k > 0:
+                df = f - obs[k - 1, 0, j]
+                if reason == 0 and k > 1 and abs(df) > limits[_L_SPIKE, j]:
+                    # A spike: a jump beyond the limit into sample k-1 and back out of it.
+                    before = obs[k - 1, 0, j] - obs[k - 2, 0, j]
+                    if abs(before) > limits[_L_SPIKE, j] and before * df < 0.0:
+                        reason = _SPIKE
+                state[_S_STUCK, j] = state[_S_STUCK, j] + 1 if df == 0.0 else 0
+                if reason == 0 and state[_S_STUCK, j] >= counts[1]:
+                    reason = _STUCK
+                speed = abs(theta - obs[k - 1, 5, j]) * inv_dt
+                rate = abs(voltage[k, j] - voltage[k - 1, j]) * inv_dt
+            area, _ = area_and_slope(
+                quadratic[j, 0], quadratic[j, 1], quadratic[j, 2], max_contraction, obs[k, 3, j]
+            )
+            model = p * area
+            off = abs(f - model) > limits[_L_TOL, j] + limits[_L_TOL_REL, j] * model
+            state[_S_FORCE_RUN, j] = state[_S_FORCE_RUN, j] + 1 if off else 0
+            if reason == 0 and state[_S_FORCE_RUN, j] >= counts[0]:
+                reason = _FORCE_IMPLAUSIBLE
+            off = abs(p - fstate[_F_P, j]) > limits[_L_PRESSURE_TOL, j]
+            state[_S_PRESSURE_RUN, j] = state[_S_PRESSURE_RUN, j] + 1 if off else 0
+            if reason == 0 and state[_S_PRESSURE_RUN, j] >= counts[0]:
+                reason = _PRESSURE_IMPLAUSIBLE
+            if reason == 0 and speed > limits[_L_ENCODER_RATE, j]:
+                reason = _ENCODER
+            if reason == 0 and f > limits[_L_FORCE, j]:
+                reason = _FORCE
+            if reason == 0 and p > limits[_L_PRESSURE, j]:
+                reason = _PRESSURE
+            if reason == 0 and supply_pa[j] < limits[_L_SUPPLY, j]:
+                reason = _SUPPLY
+            if reason == 0 and not limits[_L_ANGLE_MIN, j] <= theta <= limits[_L_ANGLE_MAX, j]:
+                reason = _ANGLE
+            if reason == 0 and speed > limits[_L_SPEED, j]:
+                reason = _SPEED
+            if reason == 0 and rate > limits[_L_VOLTAGE_RATE, j]:
+                reason = _VOLTAGE_RATE
+            if reason != 0:
+                state[_S_REASON, j] = reason
+                state[_S_TRIP, j] = k
+                fstate[_F_V_TRIP, j] = voltage[k - 1, j] if k > 0 else 0.0
+        if state[_S_REASON, j] != 0:
+            stopped += 1
+            v = fstate[_F_V_TRIP, j] - ramp_v_per_sample * (k - state[_S_TRIP, j])
+            voltage[k, j] = v if v > 0.0 else 0.0
+            # Safe: the set-point at 0 V and the chamber empty or exhausting as the regulator
+            # model says it does (a valve that does not follow never makes the joint safe).
+            if state[_S_SAFE, j] < 0 and voltage[k, j] == 0.0:
+                empty = p <= limits[_L_EMPTY, j]
+                if empty or abs(p - fstate[_F_P, j]) <= limits[_L_PRESSURE_TOL, j]:
+                    state[_S_SAFE, j] = k
+        # The regulator model's pressure at the next sample, for this sample's set-point.
+        fstate[_F_P, j], fstate[_F_RATE, j] = advance_joint(
+            fstate[_F_P, j], fstate[_F_RATE, j], upper_pa[j], voltage[k, j], transition, substeps
+        )
+    return stopped
+
+
+class Supervisor:
+    """One run's supervisor over the loop's arrays ``observation`` (n, 6, 4) and ``voltage``
+    (n, 4) [V], watching the ``driven`` joints. :meth:`check` is the loop's per-sample call."""
+
+    def __init__(
+        self,
+        params: SafetyParams,
+        quadratic: FArray,
+        max_contraction: float,
+        dt: float,
+        driven: list[str],
+    ) -> None:
+        self.params = params
+        self.dt = dt
+        n = len(JOINTS)
+        self.watched = np.array([int(params.enabled and j in driven) for j in JOINTS], np.int64)
+        deg = math.pi / 180.0
+        top = [
+            (params.shoulder_max_deg if j.endswith("shoulder") else params.elbow_max_deg) * deg
+            for j in JOINTS
+        ]
+        rows = (
+            params.force_max_n,
+            params.pressure_max_bar * PA_PER_BAR,
+            params.angle_min_deg * deg,
+            top,
+            params.speed_max_rad_s,
+            params.voltage_rate_max_v_s,
+            params.implausible_tol_n,
+            params.implausible_tol_rel,
+            params.spike_n,
+            params.encoder_rate_max_rad_s,
+            params.supply_min_bar * PA_PER_BAR,
+            params.pressure_tol_bar * PA_PER_BAR,
+            params.empty_pressure_bar * PA_PER_BAR,
+        )
+        self.limits = np.array([np.broadcast_to(r, (n,)) for r in rows], dtype=float)
+        self.counts = np.array(
+            [params.implausible_samples, params.stuck_samples, params.watchdog_missed_samples],
+            np.int64,
+        )
+        self.state = np.zeros((7, n), np.int64)
+        self.state[_S_SAFE] = -1
+        self.fstate = np.zeros((3, n))
+        #: Missed samples in a row per joint, (4,): set by the communication link (a fault).
+        self.missed = self.state[_S_MISSED]
+        self._quadratic = np.ascontiguousarray(quadratic, dtype=float)
+        self._emax = float(max_contraction)
+        self._ramp = params.stop_ramp_v_per_s * dt
+
+    def bind(self, observation: FArray, voltage: FArray, regulator: Regulator) -> tuple:
+        """The arguments of :func:`supervise` after k, for the loop's arrays and the twin's
+        regulators (their live supply and highest output pressures, their model)."""
+        return (
+            observation,
+            voltage,
+            self.watched,
+            self.limits,
+            self.counts,
+            self._quadratic,
+            self._emax,
+            1.0 / self.dt,
+            self._ramp,
+            regulator.supply_pa,
+            regulator.upper_pa,
+            regulator.transition,
+            regulator.n_substeps,
+            self.state,
+            self.fstate,
+        )
+
+    def trips(self) -> list[dict[str, object]]:
+        """The latched trips: time [s], joint, reason, in JOINTS order."""
+        return [
+            {
+                "time_s": float(self.state[_S_TRIP, j] * self.dt),
+                "joint": JOINTS[j],
+                "reason": REASONS[self.state[_S_REASON, j]],
+            }
+            for j in range(len(JOINTS))
+            if self.state[_S_REASON, j]
+        ]
+
+    def time_to_safe_s(self) -> dict[str, float | None]:
+        """Per tripped joint, seconds from the trip to the safe state (None: not reached)."""
+        out: dict[str, float | None] = {}
+        for j in np.flatnonzero(self.state[_S_REASON]):
+            safe, trip = self.state[_S_SAFE, j], self.state[_S_TRIP, j]
+            out[JOINTS[j]] = None if safe < 0 else float((safe - trip) * self.dt)
+        return out
