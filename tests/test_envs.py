@@ -88,7 +88,11 @@ def _rollout(env, seed, actions):
 
 
 def test_same_seed_same_actions_same_episode_and_finite_under_random_actions():
-    env = ForceTrackingEnv("load4kg_shoulder_260", duration_s=2.0)
+    """With the safety supervisor off: random rail-to-rail voltages would trip its voltage-rate
+    limit at once (next test)."""
+    env = ForceTrackingEnv(
+        "load4kg_shoulder_260", duration_s=2.0, overrides={"safety.enabled": False}
+    )
     actions = np.random.default_rng(0).uniform(0, 10, (400, 1)).astype(np.float32)
     a_obs, a_rew = _rollout(env, 5, actions)
     b_obs, b_rew = _rollout(env, 5, actions)
@@ -98,6 +102,18 @@ def test_same_seed_same_actions_same_episode_and_finite_under_random_actions():
     assert np.all(np.isfinite(a_obs)) and np.all(np.isfinite(a_rew))
     assert not np.array_equal(a_obs[:, 0], c_obs[:, 0])  # another seed: other sensor noise
     assert a_obs[:, 0].max() > 100.0  # the random voltages did drive the PMA [N]
+
+
+def test_the_supervisor_ends_an_episode_of_rail_to_rail_voltages():
+    """0 V then 10 V in the next 5 ms sample is 2000 V/s, above the supervisor's 1500 V/s limit:
+    the episode is terminated at once, with the termination penalty."""
+    env = ForceTrackingEnv(SCN, duration_s=SHORT)
+    env.reset(seed=1)
+    _, _, terminated, truncated, _ = env.step(np.zeros(1, np.float32))
+    assert not terminated and not truncated
+    _, reward, terminated, truncated, _ = env.step(np.full(1, 10.0, np.float32))
+    assert terminated and not truncated
+    assert reward <= -(env.unwrapped.core.n_steps - 2)  # penalty: 1 per step left
 
 
 def test_dm_and_gym_give_the_same_observations_and_rewards():
@@ -142,7 +158,10 @@ def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit(name, episo
     scn, where = load_scenario(name)
     env = ForceTrackingEnv(name, residual_of=scn.controller)
     cols = list(env.core.columns)
-    expected = run(scn, where).series("measured_force_N")[:, cols]
+    res = run(scn, where)
+    expected = res.series("measured_force_N")[:, cols]
+    trips = res.safety["trips"]  # bumped: the push trips the speed limit; the episode ends there
+    n_expected = round(trips[0]["time_s"] / 0.005) + 2 if trips else expected.shape[0]
     zero = np.zeros(len(cols), np.float32)
     for _ in range(episodes):
         env.reset(seed=scn.seed)
@@ -152,8 +171,10 @@ def test_residual_zero_reproduces_the_scenario_run_to_the_last_digit(name, episo
             _, _, terminated, truncated, _ = env.step(zero)
             got.append(sample[0, cols])
             done = terminated or truncated
-        assert len(got) == expected.shape[0] == round(scn.duration_s / 0.005) + 1
-        np.testing.assert_array_equal(np.array(got), expected)
+        assert expected.shape[0] == round(scn.duration_s / 0.005) + 1
+        assert len(got) == n_expected
+        assert terminated == bool(trips)
+        np.testing.assert_array_equal(np.array(got), expected[:n_expected])
 
 
 def test_reward_is_minus_normalised_squared_error_and_rate_penalty():

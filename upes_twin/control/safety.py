@@ -35,6 +35,7 @@ should read exceeds the tolerance, or by the stuck check.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -371,7 +372,7 @@ class Supervisor:
         quadratic: FArray,
         max_contraction: float,
         dt: float,
-        driven: list[str],
+        driven: Sequence[str],
     ) -> None:
         self.params = params
         self.dt = dt

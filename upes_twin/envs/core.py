@@ -23,8 +23,10 @@ force| of joint i in the episode [N]) and du_i the change of joint i's voltage a
 
     r = -error_weight * mean_i(e_i^2) - rate_weight * mean_i((du_i / 10 V)^2)
 
-``terminated`` when a measured force reaches the end of the load cell's range (the ADC saturates:
-about +-980 N with the MLT-100 chain, paper Table 2); the step's reward then also carries
+``terminated`` when the safety supervisor trips (:mod:`upes_twin.control.safety`, ``[safety]`` of
+the parameters; its protective stop sets that step's voltages) or a measured force reaches the end
+of the load cell's range (the ADC saturates: about +-980 N with the MLT-100 chain, paper Table 2);
+the step's reward then also carries
 ``-termination_penalty`` per step left, so that ending early never pays. ``truncated`` at the
 scenario's duration. Per step nothing is logged or checked twice and nothing is allocated but
 floats and the action's list of floats; the observation is written into the preallocated
@@ -42,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from upes_twin.control import controller as registry
+from upes_twin.control.safety import Supervisor, supervise
 from upes_twin.errors import ConfigError, ControllerFailure
 from upes_twin.joints import JOINTS, joint_kind
 from upes_twin.params import TwinParams, with_overrides
@@ -134,6 +137,11 @@ class TrackingCore:
             scn, where = load_scenario(str(scenario))
         except ConfigError as err:
             raise ConfigError(f"scenario: {err}") from None
+        if scn.faults:
+            raise ConfigError(
+                f"scenario: {scn.name} injects [[faults]], which the learning environments do not "
+                "simulate; run it with `upes-twin run`"
+            )
         self.scenario: Scenario = scn
         if isinstance(params, TwinParams):
             base = params
@@ -184,6 +192,11 @@ class TrackingCore:
         self._t_ref = np.arange(max(self.n_steps, int(round(scn.duration_s / dt))) + 1) * dt
         self._u = [0.0] * len(JOINTS)
         self._applied = [0.0] * n  # voltages at the regulators in the latest step [V]
+        # What the safety supervisor reads, as the closed loop keeps it: every sample and set-point
+        # of the episode (OBSERVATION rows, JOINTS columns; [V]).
+        self._seen = np.zeros((self.n_steps + 1, len(OBSERVATION), len(JOINTS)))
+        self._set = np.zeros((self.n_steps + 1, len(JOINTS)))
+        self._check: tuple | None = None
         self._seeds = np.random.default_rng(seed)
         self._next_seed = seed
         self.k = self.n_steps  # no episode until reset
@@ -253,6 +266,18 @@ class TrackingCore:
         for k, fn in disturbance_calls(scn, twin, n_samples - 1):
             events.setdefault(k, []).append(fn)
         self._events = events
+        self._check = None
+        if twin.params.safety.enabled:
+            self._seen[:] = 0.0
+            self._set[:] = 0.0
+            supervisor = Supervisor(
+                twin.params.safety,
+                twin.pma.quadratic,
+                twin.params.pma.max_contraction,
+                dt,
+                self.joints,
+            )
+            self._check = supervisor.bind(self._seen, self._set, twin.regulator)
         self._times = self.t.tolist()
         self._u[:] = [0.0] * len(JOINTS)
         self._applied[:] = [0.0] * self.n
@@ -296,6 +321,13 @@ class TrackingCore:
         else:
             for i, j in enumerate(self.columns):
                 u[j] = a[i]
+        stopped = False
+        if self._check is not None:  # the supervisor may replace the set-points (protective stop)
+            self._seen[k] = twin.sample
+            self._set[k] = u
+            if supervise(k, *self._check):
+                u[:] = self._set[k].tolist()
+                stopped = True
         twin.step(u)
         self.k = k = k + 1
         self.obs[5] = action
@@ -303,7 +335,7 @@ class TrackingCore:
         y, applied, inv, ref = twin.measured, self._applied, self._inv_target, self._ref
         lo, hi = self._force_lo, self._force_hi
         err = rate = 0.0
-        terminated = False
+        terminated = stopped
         for i, j in enumerate(self.columns):
             e = (ref[i][k] - y[j]) * inv[i]
             err += e * e
