@@ -104,6 +104,18 @@ def tracking_rows(cells: Sequence[Mapping[str, Any]]) -> list[list[Any]]:
     ]
 
 
+#: The columns of :func:`jump_rows`.
+JUMP_COLUMNS = [
+    "joint",
+    "controller",
+    "overshoot [N]",
+    "undershoot [N]",
+    "zero crossings",
+    "settling [s]",
+    "saturated [s]",
+]
+
+
 def jump_rows(cells: Sequence[Mapping[str, Any]]) -> list[list[Any]]:
     """Rows of the jump tests: joint, controller, over- and undershoot [N], zero crossings,
     settling and saturated time [s]."""
@@ -149,15 +161,7 @@ def reproduction_tables(report: Mapping[str, list[dict[str, Any]]]) -> str:
     parts.append(
         "Discontinuity tests (Eq. 39, Figs. 14-15; the paper reports these as figures)\n"
         + table(
-            [
-                "joint",
-                "controller",
-                "overshoot [N]",
-                "undershoot [N]",
-                "zero crossings",
-                "settling [s]",
-                "saturated [s]",
-            ],
+            JUMP_COLUMNS,
             rows,
         )
     )

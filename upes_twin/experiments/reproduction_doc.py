@@ -15,7 +15,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from upes_twin.experiments.report import jump_rows, tracking_rows
+from upes_twin.experiments.report import JUMP_COLUMNS, jump_rows, tracking_rows
 from upes_twin.files import atomic_write
 
 #: Distributions whose versions the document lists.
@@ -100,18 +100,7 @@ def _tracking(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def _jumps(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    return _table(
-        [
-            "joint",
-            "controller",
-            "overshoot [N]",
-            "undershoot [N]",
-            "zero crossings",
-            "settling [s]",
-            "saturated [s]",
-        ],
-        jump_rows(rows),
-    )
+    return _table(JUMP_COLUMNS, jump_rows(rows))
 
 
 def _checks(checks: Sequence[Mapping[str, Any]]) -> list[str]:
