@@ -191,7 +191,8 @@ def _header(
         name = scn.controller_of(spec)
         published = published_gains(name, spec.name)
         own = [k for k, v in gains[spec.name].items() if published.get(k) != v]
-        text = ", ".join(f"{k}={_num(v)}" for k, v in gains[spec.name].items())
+        # an unset optional gain (IPSMC-LESO's omega_o: Table 3's betas instead) is left out
+        text = ", ".join(f"{k}={_num(v)}" for k, v in gains[spec.name].items() if v is not None)
         note = f"overridden: {', '.join(own)}" if own else "published defaults"
         lines.append(f"  {spec.name}: {name}, gains {text} ({note})")
     wearer = next((k for k, v in SUBJECTS.items() if v == params.wearer), "custom")
