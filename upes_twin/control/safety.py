@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,6 +47,9 @@ from upes_twin.plant.jit import kernel
 from upes_twin.plant.pma import area_and_slope
 from upes_twin.plant.regulator import Regulator, advance_joint
 from upes_twin.units import PA_PER_BAR
+
+if TYPE_CHECKING:
+    from upes_twin.plant.twin import Twin
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 FArray = NDArray[np.float64]
@@ -411,6 +415,15 @@ class Supervisor:
         self._quadratic = np.ascontiguousarray(quadratic, dtype=float)
         self._emax = float(max_contraction)
         self._ramp = params.stop_ramp_v_per_s * dt
+
+    @classmethod
+    def of(cls, twin: Twin, driven: Sequence[str]) -> Supervisor | None:
+        """The supervisor of a run of ``twin`` on the ``driven`` joints, configured by the twin's
+        ``[safety]`` parameters; None when they switch it off."""
+        params = twin.params
+        if not params.safety.enabled:
+            return None
+        return cls(params.safety, twin.pma.quadratic, params.pma.max_contraction, twin.dt, driven)
 
     def bind(self, observation: FArray, voltage: FArray, regulator: Regulator) -> tuple:
         """The arguments of :func:`supervise` after k, for the loop's arrays and the twin's

@@ -267,16 +267,10 @@ class TrackingCore:
             events.setdefault(k, []).append(fn)
         self._events = events
         self._check = None
-        if twin.params.safety.enabled:
+        supervisor = Supervisor.of(twin, self.joints)
+        if supervisor is not None:
             self._seen[:] = 0.0
             self._set[:] = 0.0
-            supervisor = Supervisor(
-                twin.params.safety,
-                twin.pma.quadratic,
-                twin.params.pma.max_contraction,
-                dt,
-                self.joints,
-            )
             self._check = supervisor.bind(self._seen, self._set, twin.regulator)
         self._times = self.t.tolist()
         self._u[:] = [0.0] * len(JOINTS)

@@ -167,15 +167,7 @@ def run(
         chunk = max(1, round(chunk_s / dt)) if chunk_s else n
         at += [(k1, partial(on_chunk, result, k1 - chunk, k1)) for k1 in range(chunk, n, chunk)]
         at.append((n, partial(on_chunk, result, (n - 1) // chunk * chunk, n)))
-    supervisor = None
-    if params.safety.enabled:
-        supervisor = Supervisor(
-            params.safety,
-            twin.pma.quadratic,
-            params.pma.max_contraction,
-            dt,
-            result.driven,
-        )
+    supervisor = Supervisor.of(twin, result.driven)
     faults = FaultInjector(
         list(scn.faults), twin, n, None if supervisor is None else supervisor.missed
     )
