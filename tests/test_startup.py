@@ -45,16 +45,18 @@ def test_commands_that_read_files_import_no_heavy_library(argv):
     assert proc.stderr.strip().splitlines()[-1] == "[]"
 
 
-def test_a_headless_run_loads_no_opengl(monkeypatch):
+def test_a_short_headless_run_loads_no_opengl_and_no_numba(monkeypatch):
     """Nothing the commands do renders through MuJoCo: a run loads no OpenGL backend, even when
-    the environment names one (MUJOCO_GL=egl makes `import mujoco` load EGL)."""
+    the environment names one (MUJOCO_GL=egl makes `import mujoco` load EGL); a run of at most
+    ``INTERPRETED_UP_TO_S`` interprets its kernels and never imports numba."""
     monkeypatch.setenv("MUJOCO_GL", "egl")
     code = (
         "import sys\n"
         "from upes_twin.cli.main import main\n"
         "code = main(['run', 'noload_elbow_260', '--duration', '0.05', '--headless'])\n"
-        "print(code, 'OpenGL' in sys.modules, 'mujoco' in sys.modules, file=sys.stderr)\n"
+        "print(code, 'OpenGL' in sys.modules, 'mujoco' in sys.modules, 'numba' in sys.modules,\n"
+        "      file=sys.stderr)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.strip().splitlines()[-1] == "0 False True"
+    assert proc.stderr.strip().splitlines()[-1] == "0 False True False"

@@ -18,6 +18,11 @@ if TYPE_CHECKING:
     from upes_twin.sim.scenario import Scenario
 
 
+#: The longest run [s, simulated] whose kernels run as Python (:func:`.jit.interpret`): up to
+#: about 20 s its samples cost less in Python than numba's start-up (docs/performance.md).
+INTERPRETED_UP_TO_S = 5.0
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from upes_twin.reproduction.report import metrics_table
     from upes_twin.sim import provenance
@@ -26,6 +31,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     file_scn, path = load_scenario(args.scenario)
     scn = _apply_flags(file_scn, args)
+    if scn.duration_s <= INTERPRETED_UP_TO_S:
+        from upes_twin.plant import jit
+
+        jit.interpret()  # the same numbers, without numba's 0.8 s start (docs/performance.md)
     params = scenario_params(scn, path, args.params)
     device_log = getattr(args, "device_log", None)  # the scenario scripts' parser has none
     check_writable(args.json, args.save, device_log)

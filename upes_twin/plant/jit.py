@@ -10,6 +10,15 @@ scene's cable arcs (:mod:`upes_twin.viewer.scene3d`) use the same decorator.
 numba is imported, and the kernels handed to it, at the first call of any kernel (when a
 simulation is built), not when the modules are imported: the commands that only read files
 (``upes-twin list``, ``params``, ``--help``) do not pay numba's import and cache (0.3 s).
+
+A process that runs one short simulation calls :func:`interpret` first: every kernel is then its
+own Python function and numba is not imported (its import, its typing registries and its cache
+cost about 0.8 s before the first sample, more than a short run's samples cost in Python). The
+Python forms do the same operations in the same order on float64 scalars, so a run gives the
+same numbers bit for bit either way (``tests/test_interpret.py``; a kernel squares by
+multiplying, since NumPy's scalar ``x ** 2`` calls ``pow``, which can differ from numba's
+``x * x`` in the last bit). What needs machine code later (a compiled span) compiles every
+kernel then, and the names go over to numba's dispatchers.
 """
 
 from __future__ import annotations
@@ -23,7 +32,10 @@ from typing import Any
 #: numba.njit with the shared options, once numba is imported: cached, NumPy's error model (a
 #: division by zero gives inf or NaN, as in NumPy, instead of raising inside compiled code).
 _njit: Callable[[Callable[..., Any]], Any] | None = None
-_deferred: list[_Deferred] = []
+#: Every kernel made before numba was imported, and each by its Python function.
+_kernels: list[_Deferred] = []
+_by_function: dict[int, _Deferred] = {}  # by id(py_func): each lives as long as its kernel
+_interpreted = False
 
 
 class _Deferred:
@@ -33,7 +45,7 @@ class _Deferred:
         functools.update_wrapper(self, fn)
         self.py_func = fn
         self.signature = signature
-        self.dispatcher: Any = None
+        self.dispatcher: Any = fn if _interpreted else None
 
     def __call__(self, *args: Any) -> Any:
         if self.dispatcher is None:
@@ -53,23 +65,42 @@ def kernel(fn: Callable[..., Any] | None = None, *, signature: str | None = None
     if _njit is not None:
         return _compile(fn, signature)
     placeholder = _Deferred(fn, signature)
-    _deferred.append(placeholder)
+    _kernels.append(placeholder)
+    _by_function[id(fn)] = placeholder
     return placeholder
+
+
+def interpret() -> None:
+    """Run every kernel as its own Python function until something needs machine code (see the
+    module docstring); nothing once numba has compiled them."""
+    global _interpreted
+    if _njit is None and not _interpreted:
+        _interpreted = True
+        for placeholder in _kernels:
+            placeholder.dispatcher = placeholder.py_func
+        _rebind()
+
+
+def interpreting() -> bool:
+    """True while the kernels run as Python (:func:`interpret`)."""
+    return _interpreted
 
 
 def argument_index(fn: Any, name: str) -> int:
     """Position of the argument ``name`` of kernel ``fn`` (for code that reads one element of
     the kernel's argument tuple: named here, so an argument added before it cannot shift it)."""
-    return list(inspect.signature(fn.py_func).parameters).index(name)
+    return list(inspect.signature(getattr(fn, "py_func", fn)).parameters).index(name)
 
 
 def dispatcher(fn: Any) -> Any:
-    """The numba dispatcher of a kernel (compiling every deferred kernel first if need be)."""
-    if isinstance(fn, _Deferred):
-        if fn.dispatcher is None:
-            _compile_all()
-        return fn.dispatcher
-    return fn
+    """The numba dispatcher of a kernel, given as itself or as its Python function (compiling
+    every kernel first if need be)."""
+    placeholder = fn if isinstance(fn, _Deferred) else _by_function.get(id(fn))
+    if placeholder is None:
+        return fn
+    if _njit is None:
+        _compile_all()
+    return placeholder.dispatcher
 
 
 def _compile(fn: Callable[..., Any], signature: str | None) -> Any:
@@ -82,12 +113,10 @@ def _compile(fn: Callable[..., Any], signature: str | None) -> Any:
 
 
 def _compile_all() -> None:
-    """Give every deferred kernel its numba dispatcher, and put the dispatcher in its place in
-    the project's modules: numba finds a kernel's callees among its module's globals, and the
-    per-sample callers then call the dispatcher with no Python wrapper between. Kernels with a
-    signature compile (or load from the cache) at once, so they come last, when their callees'
-    names already hold dispatchers."""
-    global _njit
+    """Give every kernel its numba dispatcher, and put the dispatcher in its place in the
+    project's modules (:func:`_rebind`). Kernels with a signature compile (or load from the
+    cache) at once, so they come last, when their callees' names already hold dispatchers."""
+    global _njit, _interpreted
     from upes_twin import interrupts
 
     with interrupts.blocked():  # a Ctrl-C meanwhile would leave numba half-imported: it waits
@@ -99,17 +128,24 @@ def _compile_all() -> None:
         cpu_target.target_context.refresh()
 
     _njit = njit(cache=True, error_model="numpy")
-    deferred = list(_deferred)
-    _deferred.clear()
-    namespaces = {id(p.py_func.__globals__): p.py_func.__globals__ for p in deferred}
+    _interpreted = False
+    for signed in (False, True):
+        for placeholder in _kernels:
+            if (placeholder.signature is not None) == signed:
+                placeholder.dispatcher = _compile(placeholder.py_func, placeholder.signature)
+        _rebind()
+
+
+def _rebind() -> None:
+    """Put each kernel's current form (its dispatcher or its Python function) in place of the
+    kernel in the project's modules: numba finds a kernel's callees among its module's globals,
+    and the per-sample callers then call it with no Python wrapper between."""
+    namespaces = {id(p.py_func.__globals__): p.py_func.__globals__ for p in _kernels}
     for name, module in list(sys.modules.items()):
         if name.startswith("upes_twin"):
             namespaces[id(vars(module))] = vars(module)
-    for signed in (False, True):
-        for placeholder in deferred:
-            if (placeholder.signature is not None) == signed:
-                placeholder.dispatcher = _compile(placeholder.py_func, placeholder.signature)
-        for names in namespaces.values():
-            for key, value in list(names.items()):
-                if isinstance(value, _Deferred) and value.dispatcher is not None:
-                    names[key] = value.dispatcher
+    for names in namespaces.values():
+        for key, value in list(names.items()):
+            found = value if isinstance(value, _Deferred) else _by_function.get(id(value))
+            if found is not None and found.dispatcher is not None:
+                names[key] = found.dispatcher

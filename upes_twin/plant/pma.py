@@ -496,7 +496,8 @@ def area_and_slope(
     """
     inside = 0.0 <= e < emax
     e = 0.0 if e < 0.0 else (emax if e > emax else e)
-    area = alpha * (e - beta) ** 2 - gamma
+    d = e - beta
+    area = alpha * (d * d) - gamma  # not d**2: NumPy's scalar power is pow(), off by 1 ulp at times
     if area <= 0.0:
         return 0.0, 0.0
     return area, (2.0 * alpha * (e - beta) if inside else 0.0)

@@ -35,6 +35,7 @@ import numpy as np
 from upes_twin.control.safety import supervise
 from upes_twin.errors import ConfigError, ControllerFailure
 from upes_twin.joints import JOINTS
+from upes_twin.plant import jit
 from upes_twin.plant.observation import CONTRACTION, OBSERVATION
 from upes_twin.plant.twin import Twin
 from upes_twin.sim.result import RunResult, compute_metrics, safety_report
@@ -314,12 +315,13 @@ class ClosedLoop:
         self.k = k1
 
     def _compiled_span(self) -> Span | None:
-        """The compiled path (:mod:`upes_twin.sim.span`) if every drive is compiled and no
-        per-sample hook is given, else None; found at the first span."""
+        """The compiled path (:mod:`upes_twin.sim.span`) if every drive is compiled, no
+        per-sample hook is given and the kernels are not interpreted (:func:`jit.interpret`),
+        else None; found at the first span."""
         if self._fast is False:
             drives, undriven, hooks, before, after, check, times = self._body
             self._fast = None
-            if self.compiled and not (hooks or before or after):
+            if self.compiled and not (hooks or before or after or jit.interpreting()):
                 from upes_twin.sim.span import Span
 
                 self._fast = Span.of(
