@@ -173,3 +173,27 @@ def test_memory_stays_flat_over_a_hundred_thousand_runs(tmp_path):
     # Held per run: a byte offset in a dict (about 0.1 KiB). 90,000 outcomes kept as objects would
     # add about 150 MiB.
     assert peak[100_000] - peak[10_000] < 30_000
+
+
+def test_a_forked_worker_runs_one_blas_thread():
+    """A batch started from Python, where numpy and scipy were loaded with a BLAS thread per
+    core: the workers have one each (an idle one spins on the other worker's core)."""
+    code = """
+import numpy, scipy.linalg
+from threadpoolctl import threadpool_info
+from upes_twin.batch.engine import pool_map
+
+def most_threads(_):
+    return max(lib["num_threads"] for lib in threadpool_info())
+
+print(most_threads(0), pool_map(most_threads, [0, 1], 2, progress=False, in_process=False))
+"""
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
+    parent, workers = proc.stdout.split(" ", 1)
+    if int(parent) < 2:
+        pytest.skip("one core: BLAS starts one thread anyway")
+    assert workers.strip() == "[1, 1]"

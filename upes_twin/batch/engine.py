@@ -111,14 +111,19 @@ WINDOW_PER_PROCESS = 2
 
 def _init_worker(parent: int) -> None:
     """Worker set-up: Ctrl-C and SIGTERM are the parent's to handle (it ends the workers), and the
-    worker ends with its parent (even one killed by SIGKILL); one BLAS thread where the worker
-    imports numpy afresh (a forked worker has the parent's, set by the command)."""
+    worker ends with its parent (even one killed by SIGKILL); one BLAS thread, in the libraries a
+    forked worker has from its parent (loaded before the environment could say so, when the
+    batch runs from Python) and in those it loads afresh: after each run's set-up an idle
+    BLAS thread would spin for about 0.1 s on the core the other worker runs on."""
     for signum in interrupts.SIGNALS:
         signal.signal(signum, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, set(interrupts.SIGNALS))
     interrupts.end_with_parent(parent)
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
 
 
 def pool_map(
