@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -287,6 +288,7 @@ def _repeat_probability(noise_rms_lsb: float, n: int) -> float:
     return worst
 
 
+@cache  # the same chain in every run of a batch: 1.5 ms of each run's set-up
 def stuck_run_samples(noise_rms_lsb: float, fewest: int, false_alarm: float) -> int:
     """Samples in a row of one code off the rails before the stuck check trips [-]: the fewest
     n >= ``fewest`` for which a live reading with the chain's noise ``noise_rms_lsb`` [LSB]

@@ -8,8 +8,9 @@ Device numbers (pulleys, PMAs, link masses) are fixed; ``models/upes/README.md``
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 import mujoco
 import numpy as np
@@ -122,8 +123,22 @@ def build_model(
     """Compiled model of ``scene`` for ``wearer`` holding ``load`` in each hand, and its index.
 
     ``load=None`` takes the scene's own load (``scene_load_4kg``: 4 kg; ``scene``: none).
-    Unknown scene: ConfigError naming the allowed ones.
+    Unknown scene: ConfigError naming the allowed ones. Each call returns a model of its own (a
+    copy of the one compiled for the same wearer, load and scene before, if any: a batch's runs
+    share their model, and parsing and compiling it cost about 2.5 ms a run).
     """
+    loaded = None if load is None else load.model_dump_json()
+    model, index = _compiled(wearer.model_dump_json(), loaded, scene)
+    return copy.copy(model), index
+
+
+@lru_cache(maxsize=8)
+def _compiled(
+    wearer_json: str, load_json: str | None, scene: str
+) -> tuple[mujoco.MjModel, ModelIndex]:
+    """The compiled model of :func:`build_model` and its index (read-only arrays, shared)."""
+    wearer = Wearer.model_validate_json(wearer_json)
+    load = None if load_json is None else Load.model_validate_json(load_json)
     model = build_spec(wearer, load, scene).compile()
     return model, _index(model)
 
