@@ -17,8 +17,8 @@ cost about 0.8 s before the first sample, more than a short run's samples cost i
 Python forms do the same operations in the same order on float64 scalars, so a run gives the
 same numbers bit for bit either way (``tests/test_interpret.py``; a kernel squares by
 multiplying, since NumPy's scalar ``x ** 2`` calls ``pow``, which can differ from numba's
-``x * x`` in the last bit). What needs machine code later (a compiled span) compiles every
-kernel then, and the names go over to numba's dispatchers.
+``x * x`` in the last bit). The loop keeps to its per-sample path meanwhile; :func:`dispatcher`
+compiles every kernel, the names go over to numba's dispatchers, and compiled spans run again.
 """
 
 from __future__ import annotations

@@ -116,8 +116,10 @@ def startup(runs: int = 5) -> dict[str, Any]:
 
     The processes run with Python's bytecode cache on, as an installed package has it: with
     ``PYTHONDONTWRITEBYTECODE`` set, every start would compile the twin's sources again (about
-    0.06 s of ``list``), which no user of a wheel waits for."""
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    0.06 s of ``list``), which no user of a wheel waits for. ``MUJOCO_GL`` is left out as well:
+    the yardstick is ``import mujoco`` for a user who chose no OpenGL backend (the twin's
+    commands set ``MUJOCO_GL=disable`` themselves; MuJoCo's import is a little faster so)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "MUJOCO_GL")}
     argvs = {"yardstick": [sys.executable, *STARTUP_BASELINE]}
     for name, (args, _) in STARTUP_COMMANDS.items():
         argvs[name] = [sys.executable, "-m", "upes_twin.cli.main", *args]
