@@ -39,7 +39,8 @@ _interpreted = False
 
 
 class _Deferred:
-    """A kernel before numba is imported: its first call compiles every kernel, then runs."""
+    """A kernel before numba is imported: its first call compiles every kernel, then runs (while
+    the kernels are interpreted, it calls its Python function)."""
 
     def __init__(self, fn: Callable[..., Any], signature: str | None = None) -> None:
         functools.update_wrapper(self, fn)

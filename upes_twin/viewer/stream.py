@@ -338,12 +338,17 @@ def run_recorded(
     """:func:`upes_twin.sim.simulation.run` recorded into the .rrd ``path`` by a
     :class:`RunRecorder`
     (what ``upes-twin run --save`` does). ``on_chunk`` (e.g. a live stream) is called too, every
-    ``chunk_s`` simulated seconds; ``run_kwargs`` go to ``run``. On any error ``path`` is left as
+    ``chunk_s`` simulated seconds (without one, the run is not cut into chunks); ``run_kwargs``
+    go to ``run``. On any error ``path`` is left as
     it was.
     """
     from upes_twin.sim.simulation import run
 
     driven = [j.name for j in scn.joint]
+    if on_chunk is None:
+        # The recorder needs only the call before the first step (the static parts); each
+        # further callback would end a compiled span of the run (about 0.5 ms each).
+        chunk_s = scn.duration_s
     with RunRecorder(path, driven, model=model, scene=scene, duration_s=scn.duration_s) as recorder:
 
         def callback(result: RunResult, k0: int, k1: int) -> None:
