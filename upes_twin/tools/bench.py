@@ -262,6 +262,9 @@ def bench(
         if same_state_repeats > 0
         else None
     )
+    results["span_cost"] = (
+        bench_loop.span_cost(repeats=same_state_repeats) if same_state_repeats > 0 else None
+    )
     results["rollout"] = (
         bench_loop.batch_against_rollout(repeats=rollout_repeats) if rollout_repeats > 0 else None
     )
@@ -337,6 +340,13 @@ def bench_table(r: dict[str, Any]) -> str:
             lines.append("  a busy machine: the ratios above may be inflated; run it again")
     if r.get("same_state"):
         lines.append(same_state_table(r["same_state"]))
+    if r.get("span_cost"):
+        c = r["span_cost"]
+        lines.append(
+            f"a compiled span's own cost: {c['scenario']} cut into {c['cuts']} more spans took "
+            f"{c['cut_s']:.3f} s against {c['uncut_s']:.3f} s, {1e3 * c['per_span_s']:.2f} ms a "
+            f"span (best of {c['repeats']} interleaved rounds)"
+        )
     if r.get("rollout"):
         lines.append(rollout_table(r["rollout"]))
     if r.get("startup"):

@@ -283,6 +283,40 @@ def _spread(values: list[float]) -> dict[str, float]:
     return {"min": ordered[0], "median": ordered[len(ordered) // 2], "max": ordered[-1]}
 
 
+def span_cost(name: str = "noload_elbow_260", cuts: int = 200, repeats: int = 5) -> dict[str, Any]:
+    """What a compiled span costs beyond its samples: the run of ``name`` as a user's run takes
+    it (one span per trajectory piece) against the same run cut into ``cuts`` more spans by
+    scheduled calls that do nothing (as a live stream's chunks or progress lines cut it); best
+    wall time [s] of ``repeats`` interleaved rounds each, and the difference per cut [s]."""
+
+    def timed(n_cuts: int) -> float:
+        loop = assemble(name)
+        for k in np.linspace(1, loop.n - 1, n_cuts, dtype=int):
+            loop.schedule(int(k), _nothing)
+        t0 = time.perf_counter()
+        loop.run()
+        return time.perf_counter() - t0
+
+    timed(cuts)  # numba's cache and the first run's own costs, not counted
+    rounds: dict[int, list[float]] = {0: [], cuts: []}
+    for _ in range(repeats):
+        for n_cuts, times in rounds.items():
+            times.append(timed(n_cuts))
+    uncut, cut = min(rounds[0]), min(rounds[cuts])
+    return {
+        "scenario": name,
+        "cuts": cuts,
+        "repeats": repeats,
+        "uncut_s": uncut,
+        "cut_s": cut,
+        "per_span_s": (cut - uncut) / cuts,
+    }
+
+
+def _nothing() -> None:
+    """A scheduled call that only ends a span."""
+
+
 def batch_against_rollout(
     runs: int = 32, duration_s: float = 20.0, processes: int = 2, repeats: int = 3
 ) -> dict[str, Any]:
