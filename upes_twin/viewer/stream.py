@@ -51,7 +51,8 @@ from upes_twin.viewer.scene3d import SceneLogger
 #: Frame rate of the 3D view [Hz] (video rate); the plots keep every 200 Hz sample. In the bundled
 #: scenarios no joint turns more than 0.8 deg between two frames (jump_elbow_pid, the fastest).
 SCENE_RATE_HZ = 25.0
-#: Simulated seconds between the run's callbacks while recording (:func:`run_recorded`).
+#: Simulated seconds between the callbacks of a recorded run that also streams (an ``on_chunk``
+#: of :func:`run_recorded`); a run only recorded is called back once, before its first step.
 RECORD_CHUNK_S = 0.5
 
 
